@@ -1,0 +1,104 @@
+"""A deployment case: everything the simulation needs, as one pytree.
+
+Every number is an array leaf, so ``jax.grad`` with respect to a case gives the
+derivative with respect to every parameter, ``jax.vmap`` over a stacked case runs a
+batch, and a jitted function compiled for one case is reused for any other case of
+the same structure (same number of sections, same system, same atmosphere model).
+Field names are the case file's keys: the leaf ``case.vehicle.mass`` is the
+parameter path ``vehicle.mass``.
+"""
+
+import equinox as eqx
+
+from ._atmosphere import AbstractAtmosphere
+from ._leaf import as_leaf
+from ._parachute import Bag, Parachute
+from ._systems import SYSTEMS, AbstractExtractionSystem, Drogue, Mortar, Rocket
+from ._types import FloatScalar
+from ._vehicle import Flight, Planet, Vehicle
+
+
+class Deployment(eqx.Module):
+    """Which extraction system a simulation runs.
+
+    Attributes:
+        system: ``"mortar"``, ``"drogue"`` or ``"rocket"``.
+    """
+
+    system: str = eqx.field(static=True)
+
+    def __check_init__(self):
+        if self.system not in SYSTEMS:
+            raise ValueError(
+                f"deployment.system must be one of {sorted(SYSTEMS)}, got {self.system!r}"
+            )
+
+
+class Constraints(eqx.Module):
+    """Design requirements (used by the optimizer and by Monte-Carlo failure counts).
+
+    Attributes:
+        min_tension: lowest acceptable line tension at the vehicle T_V until full
+            stretch (N).
+        max_deployment_time: latest acceptable full stretch (s).
+        max_reaction_load: largest acceptable reaction load on the vehicle (N).
+    """
+
+    min_tension: FloatScalar = eqx.field(converter=as_leaf, default=0.0)
+    max_deployment_time: FloatScalar = eqx.field(converter=as_leaf, default=2.0)
+    max_reaction_load: FloatScalar = eqx.field(converter=as_leaf, default=20000.0)
+
+
+class Simulation(eqx.Module):
+    """Settings of the numerical integration.
+
+    Attributes:
+        time_limit: a run that has reached neither full stretch nor stall by then ends
+            with status ``time_limit`` (s).
+        rtol, atol: tolerances of the adaptive step-size controller.
+        max_steps: most solver steps per integration segment (static: changing it
+            recompiles). A run that needs more ends with status ``solver_failure``.
+    """
+
+    time_limit: FloatScalar = eqx.field(converter=as_leaf, default=20.0)
+    rtol: float = eqx.field(static=True, default=1e-8)
+    atol: float = eqx.field(static=True, default=1e-8)
+    max_steps: int = eqx.field(static=True, default=1024)
+
+
+class Case(eqx.Module):
+    """A vehicle, a packed parachute, an extraction system and a flight condition.
+
+    ``mortar``, ``drogue`` and ``rocket`` are ``None`` when the case file has no
+    table for them; the system named by ``deployment.system`` must be present.
+    """
+
+    name: str = eqx.field(static=True)
+    planet: Planet
+    atmosphere: AbstractAtmosphere
+    flight: Flight
+    vehicle: Vehicle
+    parachute: Parachute
+    bag: Bag
+    deployment: Deployment
+    mortar: Mortar | None = None
+    drogue: Drogue | None = None
+    rocket: Rocket | None = None
+    constraints: Constraints = Constraints()
+    simulation: Simulation = Simulation()
+
+    def __check_init__(self):
+        if getattr(self, self.deployment.system) is None:
+            raise ValueError(
+                f"deployment.system is {self.deployment.system!r} but the case has no "
+                f"[{self.deployment.system}] table"
+            )
+
+    @property
+    def system(self) -> AbstractExtractionSystem:
+        """The extraction system named by ``deployment.system``."""
+        return getattr(self, self.deployment.system)
+
+    def with_system(self, system: str) -> "Case":
+        """The same case run with another extraction system (its table must exist)."""
+        return eqx.tree_at(lambda c: c.deployment, self, Deployment(system))
