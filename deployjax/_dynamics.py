@@ -1,0 +1,198 @@
+"""The bag-vehicle equations of motion, eqs. (1)-(2), and line tension, eqs. (4), (6).
+
+The state is ``(x, rate, vehicle_velocity, altitude)``: deployed distance x (m),
+deployment rate xdot (m/s), vehicle speed v_v (m/s) and altitude h (m). Inside one
+integration segment the section being unfurled (and so m', F_fr and K) and the
+rocket's thrust are constant; a :class:`Segment` holds those piecewise-constant
+values so that every right-hand side the solver sees is smooth.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._case import Case
+from ._parachute import Parachute
+from ._resistance import unfurling_resistance
+from ._types import Array, BoolScalar, Float, FloatScalar, FloatScalarLike, IntScalar
+from ._types import State
+
+
+class Segment(eqx.Module):
+    """Quantities that are constant over one integration segment.
+
+    Attributes:
+        section_index: index of the section at the bag mouth.
+        start, end: deployed distance at which this section starts and ends (m).
+        linear_density: m' of this section (kg/m).
+        mass_before: mass of all sections before this one (kg).
+        friction: F_fr of this section (N).
+        pressure_parameter: K of this section (s/m).
+        burning: whether the rocket (if any) is thrusting.
+    """
+
+    section_index: IntScalar
+    start: FloatScalar
+    end: FloatScalar
+    linear_density: FloatScalar
+    mass_before: FloatScalar
+    friction: FloatScalar
+    pressure_parameter: FloatScalar
+    burning: BoolScalar
+
+
+def segment_at(case: Case, section_index: IntScalar, burning: BoolScalar) -> Segment:
+    """The :class:`Segment` for section ``section_index`` (a traced integer is fine)."""
+    parachute = case.parachute
+    lengths = parachute.lengths
+    masses = parachute.masses
+    ends = jnp.cumsum(lengths)
+    return Segment(
+        section_index=jnp.asarray(section_index),
+        start=(ends - lengths)[section_index],
+        end=ends[section_index],
+        linear_density=(masses / lengths)[section_index],
+        mass_before=(jnp.cumsum(masses) - masses)[section_index],
+        friction=parachute.frictions[section_index],
+        pressure_parameter=parachute.pressure_parameters[section_index],
+        burning=jnp.asarray(burning),
+    )
+
+
+class Forces(eqx.Module):
+    """Every intermediate quantity of eqs. (1), (2), (4) and (8) at one instant.
+
+    Attributes:
+        unfurled_mass: m_u, mass of the unfurled parachute (kg).
+        exit_mass: m_e = m_f + m_b + m_(d or r), eq. (A5) (kg).
+        dynamic_pressure: q_inf = rho v^2 / 2 (Pa), eq. (A8).
+        ambient_pressure: p_inf (Pa).
+        resistance: F_re, eq. (8) (N).
+        deployment_acceleration: xddot, eq. (1) (m/s^2).
+        vehicle_acceleration: dv_v/dt, eq. (2) (m/s^2).
+        climb_rate: dh/dt = v sin(gamma) (m/s).
+        line_tension: T_V, tension at the vehicle attachment point, eq. (4) (N).
+    """
+
+    unfurled_mass: FloatScalar
+    exit_mass: FloatScalar
+    dynamic_pressure: FloatScalar
+    ambient_pressure: FloatScalar
+    resistance: FloatScalar
+    deployment_acceleration: FloatScalar
+    vehicle_acceleration: FloatScalar
+    climb_rate: FloatScalar
+    line_tension: FloatScalar
+
+
+def deployment_forces(
+    time: FloatScalarLike, state: State, case: Case, segment: Segment
+) -> Forces:
+    """Evaluate eqs. (1), (2), (4) and (8) at ``time`` and ``state``."""
+    x, rate, velocity, altitude = state[0], state[1], state[2], state[3]
+    system = case.system
+    bag = case.bag
+    sin_gamma = case.flight.sin_flight_path_angle
+    gravity = case.planet.gravity
+
+    unfurled_mass = segment.mass_before + segment.linear_density * (x - segment.start)
+    furled_mass = case.parachute.total_mass - unfurled_mass
+    exit_mass = furled_mass + bag.mass + system.extractor_mass(time)
+    carried_mass = case.vehicle.mass + unfurled_mass
+
+    dynamic_pressure = 0.5 * case.atmosphere.density_at(altitude) * velocity**2
+    ambient_pressure = case.atmosphere.pressure_at(altitude)
+    resistance = unfurling_resistance(
+        rate, ambient_pressure, bag.area, segment.friction, segment.pressure_parameter
+    )
+    pickup = segment.linear_density * rate**2  # m' xdot^2, momentum of unfurling
+    vehicle_drag = case.vehicle.drag_area * dynamic_pressure
+
+    # Eq. (1).
+    pull = system.extraction_force(dynamic_pressure, segment.burning)
+    pull = pull + bag.wake_factor * bag.drag_area * dynamic_pressure
+    deployment_acceleration = pull / exit_mass - (
+        vehicle_drag / carried_mass
+        + pickup / carried_mass
+        + (1.0 / carried_mass + 1.0 / exit_mass) * resistance
+    )
+    # Eq. (2).
+    vehicle_acceleration = -(
+        (vehicle_drag + pickup + resistance) / carried_mass + gravity * sin_gamma
+    )
+    # Eq. (4).
+    line_tension = (
+        pickup + resistance + unfurled_mass * (vehicle_acceleration + gravity * sin_gamma)
+    )
+    return Forces(
+        unfurled_mass=unfurled_mass,
+        exit_mass=exit_mass,
+        dynamic_pressure=dynamic_pressure,
+        ambient_pressure=ambient_pressure,
+        resistance=resistance,
+        deployment_acceleration=deployment_acceleration,
+        vehicle_acceleration=vehicle_acceleration,
+        climb_rate=velocity * sin_gamma,
+        line_tension=line_tension,
+    )
+
+
+def vector_field(time: FloatScalarLike, state: State, args) -> State:
+    """d(state)/dt for diffrax: ``args = (case, segment)``."""
+    case, segment = args
+    forces = deployment_forces(time, state, case, segment)
+    return jnp.stack(
+        [
+            state[1],
+            forces.deployment_acceleration,
+            forces.vehicle_acceleration,
+            forces.climb_rate,
+        ]
+    )
+
+
+def tension_and_rate(
+    time: FloatScalarLike, state: State, case: Case, segment: Segment
+) -> tuple[FloatScalar, FloatScalar]:
+    """T_V (eq. 4) and its time derivative dT_V/dt along the trajectory (N, N/s)."""
+
+    def tension(y):
+        return deployment_forces(time, y, case, segment).line_tension
+
+    return jax.jvp(tension, (state,), (vector_field(time, state, (case, segment)),))
+
+
+def unfurled_mass_to(parachute: Parachute, distance: Float[Array, "..."]) -> Array:
+    """Mass of the parachute between the vehicle and ``distance`` along it (kg).
+
+    This is Delta m of eq. (5)-(6) for a point at ``distance`` (m) from the vehicle
+    attachment point, and m_u(x) for ``distance = x``.
+    """
+    lengths = parachute.lengths
+    starts = jnp.cumsum(lengths) - lengths
+    distance = jnp.asarray(distance)[..., None]
+    fraction = jnp.clip((distance - starts) / lengths, 0.0, 1.0)
+    return jnp.sum(fraction * parachute.masses, axis=-1)
+
+
+def tension_profile(
+    state: State,
+    case: Case,
+    segment: Segment,
+    distance: Float[Array, " points"],
+    time: FloatScalarLike = 0.0,
+) -> Float[Array, " points"]:
+    """Line tension along the unfurled parachute, eq. (6) (N).
+
+    ``T = m' xdot^2 + F_re + (m_u - Delta m)(dv_v/dt + g sin gamma)`` at points
+    ``distance`` (m, 0 <= distance <= x) from the vehicle: T_V at the vehicle
+    (distance 0, eq. 4), falling to ``m' xdot^2 + F_re`` (eq. A3, the tension at the
+    bag mouth) at distance x.
+    """
+    forces = deployment_forces(time, state, case, segment)
+    gravity_term = case.planet.gravity * case.flight.sin_flight_path_angle
+    delta_mass = unfurled_mass_to(case.parachute, distance)
+    mouth = segment.linear_density * state[1] ** 2 + forces.resistance
+    return mouth + (forces.unfurled_mass - delta_mass) * (
+        forces.vehicle_acceleration + gravity_term
+    )

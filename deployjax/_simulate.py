@@ -1,0 +1,333 @@
+"""The deployment simulation: eqs. (1)-(2) integrated with diffrax up to full stretch,
+stall or the time limit.
+
+The run is integrated piecewise, one segment per section and, for a rocket, one more
+at burnout. Each segment ends at an event located by root finding (the section's end,
+or the deployment rate reaching zero) or, for burnout and the time limit, at its
+final time. The right-hand side is therefore smooth inside every segment, and the
+times of section ends and of burnout are differentiable: gradients with respect to a
+section's length or the rocket's total impulse are exact, not smeared.
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from ._case import Case
+from ._dynamics import deployment_forces, segment_at, tension_and_rate, vector_field
+from ._status import Status
+from ._systems import Rocket
+from ._types import Array, Float, FloatScalar, IntScalar
+
+
+class Series(eqx.Module):
+    """Time histories saved at every accepted solver step, segment by segment.
+
+    Arrays have a leading axis of segments and a second axis of saved points; unused
+    points hold ``inf`` in ``time`` and ``valid`` is False there. Use
+    :meth:`DeploymentResult.history` to get them as flat NumPy arrays.
+
+    Attributes:
+        time: s. state: ``(x, rate, vehicle_velocity, altitude)``.
+        tension: T_V, eq. (4) (N). valid: which points are real.
+    """
+
+    time: Float[Array, "segments points"]
+    state: Float[Array, "segments points 4"]
+    tension: Float[Array, "segments points"]
+    valid: Array
+
+
+class DeploymentResult(eqx.Module):
+    """The outcome of one deployment run (or, under vmap, of a batch).
+
+    Attributes:
+        status: how the run ended (:class:`Status`).
+        deployment_time: time of full stretch, stall or time limit (s).
+        deployed_length: x at the end (m).
+        rate_at_end: deployment rate at the end (m/s).
+        vehicle_velocity_at_end: vehicle speed at the end (m/s).
+        altitude_at_end: altitude at the end (m).
+        min_tension: minimum of T_V (eq. 4) from t = 0 to the end, on both sides of
+            every section jump (N).
+        min_tension_time: when that minimum occurs (s).
+        final_section: index of the section at the bag mouth at the end.
+        num_steps: accepted solver steps over all segments.
+        series: time histories, or None when not saved.
+    """
+
+    status: Status
+    deployment_time: FloatScalar
+    deployed_length: FloatScalar
+    rate_at_end: FloatScalar
+    vehicle_velocity_at_end: FloatScalar
+    altitude_at_end: FloatScalar
+    min_tension: FloatScalar
+    min_tension_time: FloatScalar
+    final_section: IntScalar
+    num_steps: IntScalar
+    series: Series | None
+
+    def history(self) -> dict[str, "jax.Array"]:
+        """The saved series as flat NumPy arrays in time order (unbatched results).
+
+        Keys: ``t``, ``x``, ``rate``, ``vehicle_velocity``, ``altitude``,
+        ``tension``. At a section jump both sides appear, at the same time.
+        """
+        import numpy as np
+
+        if self.series is None:
+            raise ValueError("this result was computed with save_series=False")
+        valid = np.asarray(self.series.valid).reshape(-1)
+        time = np.asarray(self.series.time).reshape(-1)[valid]
+        state = np.asarray(self.series.state).reshape(-1, 4)[valid]
+        tension = np.asarray(self.series.tension).reshape(-1)[valid]
+        order = np.argsort(time, kind="stable")
+        return {
+            "t": time[order],
+            "x": state[order, 0],
+            "rate": state[order, 1],
+            "vehicle_velocity": state[order, 2],
+            "altitude": state[order, 3],
+            "tension": tension[order],
+        }
+
+
+def _hermite_minimum(time, value, slope, valid):
+    """Minimum of a sampled smooth function, with the interior minima refined.
+
+    Between consecutive valid points where the slope changes from negative to
+    positive, the minimum of the cubic Hermite interpolant (values and slopes at both
+    ends) is taken: fourth-order accurate in the step size, and its derivative with
+    respect to the samples is the envelope-theorem derivative of the true minimum.
+    All masked arithmetic uses safe values first ("double where"), so gradients stay
+    finite.
+    """
+    point_value = jnp.where(valid, value, jnp.inf)
+
+    t0, t1 = time[:-1], time[1:]
+    pair = valid[:-1] & valid[1:]
+    pair = pair & (jnp.where(pair, t1 - t0, 0.0) > 0)
+    step = jnp.where(pair, t1 - t0, 1.0)
+    v0 = jnp.where(pair, value[:-1], 0.0)
+    v1 = jnp.where(pair, value[1:], 0.0)
+    d0 = jnp.where(pair, slope[:-1], 0.0) * step
+    d1 = jnp.where(pair, slope[1:], 0.0) * step
+    interior = pair & (d0 < 0) & (d1 > 0)
+    # p(s) = a s^3 + b s^2 + c s + v0 on s in [0, 1].
+    a = 2.0 * (v0 - v1) + d0 + d1
+    b = 3.0 * (v1 - v0) - 2.0 * d0 - d1
+    c = d0
+    disc = b**2 - 3.0 * a * c
+    ok = interior & (disc > 0)
+    root = jnp.sqrt(jnp.where(ok, disc, 1.0))
+    denominator = b + root
+    ok = ok & (denominator > 0)
+    # The root of p'(s) = 3 a s^2 + 2 b s + c at which p'' > 0, rationalised so that
+    # it also holds when a -> 0.
+    s = jnp.clip(-c / jnp.where(ok, denominator, 1.0), 0.0, 1.0)
+    cubic_value = ((a * s + b) * s + c) * s + v0
+    interval_value = jnp.where(ok, cubic_value, jnp.inf)
+    interval_time = jnp.where(ok, jnp.where(pair, t0, 0.0) + s * step, 0.0)
+
+    values = jnp.concatenate([point_value, interval_value])
+    times = jnp.concatenate([jnp.where(valid, time, 0.0), interval_time])
+    index = jnp.argmin(values)
+    return values[index], times[index]
+
+
+class _Carry(eqx.Module):
+    time: FloatScalar
+    state: Float[Array, "4"]
+    section: IntScalar
+    burning: Array
+    done: Array
+    status: IntScalar
+    min_tension: FloatScalar
+    min_tension_time: FloatScalar
+    num_steps: IntScalar
+
+
+def _status_value(item) -> IntScalar:
+    return jnp.asarray(item._value)
+
+
+def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
+    """Simulate the deployment of ``case`` with its ``deployment.system``.
+
+    Not jitted: :func:`simulate` is the jitted entry point. Differentiable with
+    respect to every array leaf of ``case`` (reverse mode), vmappable over stacked
+    cases.
+    """
+    system = case.system
+    settings = case.simulation
+    n_sections = len(case.parachute.sections)
+    is_rocket = isinstance(system, Rocket)
+    n_segments = n_sections + (1 if is_rocket else 0)
+    time_limit = settings.time_limit
+    burnout_time = system.burnout_time if is_rocket else jnp.inf
+
+    state0 = jnp.stack(
+        [
+            jnp.zeros_like(system.initial_rate),
+            system.initial_rate,
+            case.flight.velocity,
+            case.flight.altitude,
+        ]
+    )
+    burning0 = jnp.asarray(is_rocket) & (burnout_time > 0)
+    segment0 = segment_at(case, 0, burning0)
+    forces0 = deployment_forces(0.0, state0, case, segment0)
+    # A pack at rest that the forces cannot start moving has stalled at t = 0.
+    stalled0 = (state0[1] <= 0) & (forces0.deployment_acceleration <= 0)
+
+    def boundary(t, y, args, **kwargs):
+        _, segment = args
+        return segment.end - y[0]
+
+    def stall(t, y, args, **kwargs):
+        return y[1]
+
+    def save(t, y, args):
+        case_, segment = args
+        tension, tension_rate = tension_and_rate(t, y, case_, segment)
+        return y, tension, tension_rate
+
+    event = diffrax.Event(
+        cond_fn=(boundary, stall),
+        root_finder=optx.Newton(rtol=1e-12, atol=1e-12),
+        direction=(False, False),
+    )
+    saveat = diffrax.SaveAt(
+        subs=[
+            diffrax.SubSaveAt(t0=True, steps=True, fn=save),
+            diffrax.SubSaveAt(t1=True, fn=save),
+        ]
+    )
+    controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
+    solver = diffrax.Tsit5()
+    term = diffrax.ODETerm(vector_field)
+
+    def run_segment(carry: _Carry, _):
+        active = ~carry.done
+        segment = segment_at(case, carry.section, carry.burning)
+        end_time = jnp.where(
+            carry.burning, jnp.minimum(burnout_time, time_limit), time_limit
+        )
+        t1 = jnp.where(active, jnp.maximum(end_time, carry.time), carry.time)
+        solution = diffrax.diffeqsolve(
+            term,
+            solver,
+            t0=carry.time,
+            t1=t1,
+            dt0=None,
+            y0=carry.state,
+            args=(case, segment),
+            saveat=saveat,
+            stepsize_controller=controller,
+            event=event,
+            max_steps=settings.max_steps,
+            throw=False,
+        )
+        steps, final = solution.ys
+        step_times, final_times = solution.ts
+        final_time = final_times[-1]
+        final_state, _, _ = final
+        final_state = final_state[-1]
+
+        ok = (solution.result == diffrax.RESULTS.successful) | (
+            solution.result == diffrax.RESULTS.event_occurred
+        )
+        hit_boundary, hit_stall = solution.event_mask
+        failed = active & ~ok
+        proceed = active & ok
+        at_boundary = proceed & hit_boundary
+        last_section = carry.section == n_sections - 1
+        full_stretch = at_boundary & last_section
+        next_section = at_boundary & ~last_section
+        stalled = proceed & hit_stall & ~hit_boundary
+        reached_t1 = proceed & ~hit_boundary & ~hit_stall
+        burnout = reached_t1 & carry.burning & (burnout_time < time_limit)
+        timed_out = reached_t1 & ~burnout
+
+        # Every point of this segment, both ends included, in time order.
+        times = jnp.concatenate([step_times, final_times])
+        states = jnp.concatenate([steps[0], final[0]])
+        tensions = jnp.concatenate([steps[1], final[1]])
+        slopes = jnp.concatenate([steps[2], final[2]])
+        order = jnp.argsort(times)
+        times, states = times[order], states[order]
+        tensions, slopes = tensions[order], slopes[order]
+        valid = active & ok & jnp.isfinite(times)
+        seg_min, seg_min_time = _hermite_minimum(times, tensions, slopes, valid)
+        better = seg_min < carry.min_tension
+
+        status = carry.status
+        status = jnp.where(full_stretch, _status_value(Status.full_stretch), status)
+        status = jnp.where(stalled, _status_value(Status.stall), status)
+        status = jnp.where(timed_out, _status_value(Status.time_limit), status)
+        status = jnp.where(failed, _status_value(Status.solver_failure), status)
+        new = _Carry(
+            time=jnp.where(proceed, final_time, carry.time),
+            state=jnp.where(proceed, final_state, carry.state),
+            section=carry.section + next_section.astype(carry.section.dtype),
+            burning=carry.burning & ~burnout,
+            done=carry.done | failed | full_stretch | stalled | timed_out,
+            status=status,
+            min_tension=jnp.where(better, seg_min, carry.min_tension),
+            min_tension_time=jnp.where(better, seg_min_time, carry.min_tension_time),
+            num_steps=carry.num_steps + jnp.where(active, solution.stats["num_accepted_steps"], 0),
+        )
+        series = Series(
+            time=jnp.where(valid, times, jnp.inf),
+            state=jnp.where(valid[:, None], states, jnp.inf),
+            tension=jnp.where(valid, tensions, jnp.inf),
+            valid=valid,
+        )
+        return new, (series if save_series else None)
+
+    carry0 = _Carry(
+        time=jnp.zeros_like(time_limit),
+        state=state0,
+        section=jnp.asarray(0),
+        burning=burning0,
+        done=stalled0,
+        status=jnp.where(
+            stalled0, _status_value(Status.stall), _status_value(Status.time_limit)
+        ),
+        min_tension=forces0.line_tension,
+        min_tension_time=jnp.zeros_like(time_limit),
+        num_steps=jnp.asarray(0),
+    )
+    final, series = jax.lax.scan(run_segment, carry0, xs=None, length=n_segments)
+    status = Status.where(True, Status.full_stretch, Status.full_stretch)
+    status = eqx.tree_at(lambda s: s._value, status, final.status)
+    return DeploymentResult(
+        status=status,
+        deployment_time=final.time,
+        deployed_length=final.state[0],
+        rate_at_end=final.state[1],
+        vehicle_velocity_at_end=final.state[2],
+        altitude_at_end=final.state[3],
+        min_tension=final.min_tension,
+        min_tension_time=final.min_tension_time,
+        final_section=final.section,
+        num_steps=final.num_steps,
+        series=series,
+    )
+
+
+_simulate_jit = eqx.filter_jit(simulate_case)
+
+
+def simulate(case: Case, *, save_series: bool = True) -> DeploymentResult:
+    """Simulate the deployment of ``case`` (jitted :func:`simulate_case`).
+
+    Compiled once per case structure (number of sections, system, atmosphere model,
+    solver settings) and reused for any parameter values. Under ``jax.vmap`` or
+    ``jax.grad`` call :func:`simulate_case` (or this function) inside your own
+    transformation.
+    """
+    return _simulate_jit(case, save_series=save_series)
