@@ -345,7 +345,7 @@ def _check_value(path: str, rule: Key, value: Any) -> Any:
         try:
             value = float(value)
         except OverflowError:  # an integer beyond float range
-            value = math.copysign(math.inf, value)
+            value = math.inf if value > 0 else -math.inf
         if not math.isfinite(value):
             raise CaseError(path, f"must be finite, got {value!r}")
     if rule.range is not None and value not in rule.range:

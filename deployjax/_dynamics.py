@@ -162,6 +162,24 @@ def tension_and_rate(
     return jax.jvp(tension, (state,), (vector_field(time, state, (case, segment)),))
 
 
+def tension_curvature(
+    time: FloatScalarLike, state: State, case: Case, segment: Segment
+) -> tuple[FloatScalar, FloatScalar, FloatScalar]:
+    """T_V, dT_V/dt and d^2T_V/dt^2 along the trajectory (N, N/s, N/s^2)."""
+
+    def rate_of_tension(t, y):
+        return tension_and_rate(t, y, case, segment)[1]
+
+    time = jnp.asarray(time, dtype=float)
+    tension, rate = tension_and_rate(time, state, case, segment)
+    _, curvature = jax.jvp(
+        rate_of_tension,
+        (time, state),
+        (jnp.ones_like(time), vector_field(time, state, (case, segment))),
+    )
+    return tension, rate, curvature
+
+
 def unfurled_mass_to(parachute: Parachute, distance: Float[Array, "..."]) -> Array:
     """Mass of the parachute between the vehicle and ``distance`` along it (kg).
 

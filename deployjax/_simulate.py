@@ -16,7 +16,13 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from ._case import Case
-from ._dynamics import deployment_forces, segment_at, tension_and_rate, vector_field
+from ._dynamics import (
+    deployment_forces,
+    segment_at,
+    tension_and_rate,
+    tension_curvature,
+    vector_field,
+)
 from ._status import Status
 from ._systems import Rocket
 from ._types import Array, Float, FloatScalar, IntScalar
@@ -135,7 +141,47 @@ def _hermite_minimum(time, value, slope, valid):
     values = jnp.concatenate([point_value, interval_value])
     times = jnp.concatenate([jnp.where(valid, time, 0.0), interval_time])
     index = jnp.argmin(values)
-    return values[index], times[index]
+    n = time.shape[0]
+    is_interval = index >= n
+    start = jnp.where(is_interval, index - n, index)
+    return values[index], times[index], start, is_interval
+
+
+def _refine_minimum(case, segment, value, time, times, states, start, interior):
+    """Polish an interior minimum of T_V found by :func:`_hermite_minimum`.
+
+    The cubic's estimate t* of the minimum's time is kept fixed (no gradient flows
+    through it: at a minimum dT_V/dt = 0, the envelope theorem), the state is
+    integrated from the step point before it to t*, and one Newton step on
+    dT_V/dt = 0 gives ``T - T'^2 / (2 T'')``: the minimum to third order in the error
+    of t*, with the exact envelope-theorem derivative.
+    """
+    safe_start = jnp.where(interior, times[start], 0.0)
+    t_star = jnp.where(interior, jax.lax.stop_gradient(time), safe_start)
+    t_star = jnp.maximum(t_star, safe_start)
+    solution = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field),
+        diffrax.Tsit5(),
+        t0=safe_start,
+        t1=t_star,
+        dt0=None,
+        y0=jnp.where(interior, states[start], states[0] * 0.0),
+        args=(case, segment),
+        saveat=diffrax.SaveAt(t1=True),
+        stepsize_controller=diffrax.PIDController(
+            rtol=case.simulation.rtol, atol=case.simulation.atol
+        ),
+        max_steps=64,
+        throw=False,
+    )
+    state = solution.ys[-1]
+    tension, rate, curvature = tension_curvature(t_star, state, case, segment)
+    convex = interior & (curvature > 0)
+    safe_curvature = jnp.where(convex, curvature, 1.0)
+    polished = tension - rate**2 / (2.0 * safe_curvature)
+    polished_time = t_star - rate / safe_curvature
+    ok = convex & jnp.isfinite(polished) & (polished <= value + jnp.abs(value) * 1e-3)
+    return jnp.where(ok, polished, value), jnp.where(ok, polished_time, time)
 
 
 class _Carry(eqx.Module):
@@ -261,7 +307,12 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
         times, states = times[order], states[order]
         tensions, slopes = tensions[order], slopes[order]
         valid = active & ok & jnp.isfinite(times)
-        seg_min, seg_min_time = _hermite_minimum(times, tensions, slopes, valid)
+        seg_min, seg_min_time, start, interior = _hermite_minimum(
+            times, tensions, slopes, valid
+        )
+        seg_min, seg_min_time = _refine_minimum(
+            case, segment, seg_min, seg_min_time, times, states, start, interior
+        )
         better = seg_min < carry.min_tension
 
         status = carry.status
@@ -322,6 +373,16 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
 _simulate_jit = eqx.filter_jit(simulate_case)
 
 
+def canonical_case(case: Case) -> Case:
+    """``case`` with every numeric leaf a strongly typed float array.
+
+    ``eqx.tree_at(..., case, jnp.asarray(900.0))`` makes a *weakly* typed leaf, and a
+    jitted function compiles again for a change of weak type; normalising first keeps
+    one compiled function per case structure.
+    """
+    return jax.tree.map(lambda leaf: jnp.asarray(leaf, dtype=float), case)
+
+
 def simulate(case: Case, *, save_series: bool = True) -> DeploymentResult:
     """Simulate the deployment of ``case`` (jitted :func:`simulate_case`).
 
@@ -330,4 +391,4 @@ def simulate(case: Case, *, save_series: bool = True) -> DeploymentResult:
     ``jax.grad`` call :func:`simulate_case` (or this function) inside your own
     transformation.
     """
-    return _simulate_jit(case, save_series=save_series)
+    return _simulate_jit(canonical_case(case), save_series=save_series)

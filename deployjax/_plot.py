@@ -1,0 +1,74 @@
+"""Plots of a deployment: the report's Figure 7 panels."""
+
+from pathlib import Path
+
+import numpy as np
+
+from ._case import Case
+from ._simulate import DeploymentResult
+from ._status import status_name
+
+
+def plot_deployment(
+    result: DeploymentResult, case: Case, path: str | Path | None = None, *, title=None
+):
+    """Deployed distance, deployment rate and line tension at the vehicle against time
+    (the panels of the report's Figure 7), with section ends, the minimum tension and
+    the end event marked. Saves to ``path`` (format from its suffix) when given;
+    returns the matplotlib figure.
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    history = result.history()
+    t = history["t"]
+    ends = np.cumsum([float(s.length) for s in case.parachute.sections])
+    end_time = float(result.deployment_time)
+    status = status_name(result.status)
+
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.5, 8.0), layout="constrained")
+    panels = [
+        (history["x"], "Deployed distance x (m)"),
+        (history["rate"], "Deployment rate dx/dt (m/s)"),
+        (history["tension"], "Line tension at vehicle $T_V$ (N)"),
+    ]
+    for ax, (values, label) in zip(axes, panels, strict=True):
+        ax.plot(t, values, color="tab:blue", lw=1.8)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.axvline(end_time, color="tab:red", ls="--", lw=1.0)
+    x_axis = axes[0]
+    for i, (section, end) in enumerate(zip(case.parachute.sections, ends, strict=True)):
+        x_axis.axhline(end, color="0.6", ls=":", lw=1.0)
+        x_axis.annotate(
+            f"end of {section.name}", (t[0], end), xytext=(2, 2),
+            textcoords="offset points", fontsize=8, color="0.4",
+        )
+        # Section jumps in time: where x reaches the section's end.
+        if i < len(ends) - 1:
+            crossing = t[np.argmax(history["x"] >= end - 1e-9)] if np.any(
+                history["x"] >= end - 1e-9
+            ) else None
+            if crossing is not None:
+                for ax in axes[1:]:
+                    ax.axvline(crossing, color="0.6", ls=":", lw=1.0)
+    tension_axis = axes[2]
+    tension_axis.axhline(float(case.constraints.min_tension), color="k", lw=0.8)
+    tension_axis.plot(
+        [float(result.min_tension_time)], [float(result.min_tension)], "o",
+        color="tab:red", label=f"min $T_V$ = {float(result.min_tension):.1f} N",
+    )
+    tension_axis.legend(loc="best", fontsize=9)
+    axes[0].text(
+        end_time, axes[0].get_ylim()[0], f" {status}\n t = {end_time:.3f} s",
+        color="tab:red", fontsize=9, va="bottom",
+    )
+    axes[-1].set_xlabel("Time t (s)")
+    fig.suptitle(title or f"{case.name} - {case.deployment.system}", fontsize=11)
+    if path is not None:
+        fig.savefig(path, dpi=130)
+        plt.close(fig)
+    return fig

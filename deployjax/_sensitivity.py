@@ -1,0 +1,56 @@
+"""Derivatives of a deployment's results with respect to every case parameter."""
+
+import equinox as eqx
+import jax
+
+from ._case import Case
+from ._paths import gradient_by_path
+from ._simulate import simulate_case
+
+#: The results whose sensitivities are reported, in order.
+SENSITIVITY_OUTPUTS: tuple[str, ...] = ("deployment_time", "rate_at_end", "min_tension")
+
+
+@eqx.filter_jit
+def _jacobian(case: Case):
+    def outputs(case_):
+        result = simulate_case(case_, save_series=False)
+        return {name: getattr(result, name) for name in SENSITIVITY_OUTPUTS}
+
+    return jax.jacrev(outputs)(case), outputs(case)
+
+
+def sensitivities(case: Case) -> dict[str, dict[str, float]]:
+    """d(output)/d(parameter) for ``deployment_time``, ``rate_at_end`` and
+    ``min_tension``, by reverse-mode differentiation through the simulation.
+
+    Returns ``{output: {parameter path: derivative}}`` over every numeric parameter of
+    the case that the simulation reads (the active system's table, not the other
+    systems' nor ``[constraints]``). Units: output unit per parameter unit.
+    """
+    jacobian, _ = _jacobian(case)
+    return {
+        name: {
+            path: value
+            for path, value in gradient_by_path(jacobian[name], case).items()
+            if not path.startswith("constraints.")
+        }
+        for name in SENSITIVITY_OUTPUTS
+    }
+
+
+def normalized_sensitivities(
+    case: Case, derivatives: dict[str, dict[str, float]], values: dict[str, float]
+) -> dict[str, dict[str, float]]:
+    """(p / f) df/dp: the relative change of an output per relative change of a
+    parameter (dimensionless). Zero where the output or the parameter is zero."""
+    from ._paths import get_parameter
+
+    normalized: dict[str, dict[str, float]] = {}
+    for name, by_path in derivatives.items():
+        f = values[name]
+        normalized[name] = {}
+        for path, dfdp in by_path.items():
+            p = float(get_parameter(case, path))
+            normalized[name][path] = p * dfdp / f if f != 0.0 else 0.0
+    return normalized

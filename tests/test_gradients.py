@@ -1,0 +1,117 @@
+"""Gradients through the simulation against central finite differences, across
+section jumps and rocket burnout."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from deployjax import case_from_dict, get_parameter, set_parameter
+from deployjax._simulate import canonical_case, simulate_case
+
+OUTPUTS = ("deployment_time", "rate_at_end", "min_tension", "deployed_length")
+
+COMMON = [
+    "parachute.sections[0].length",
+    "parachute.sections[1].length",
+    "parachute.sections[0].friction",
+    "parachute.sections[1].friction",
+    "parachute.sections[0].pressure_parameter",
+    "parachute.sections[1].pressure_parameter",
+    "parachute.sections[1].mass",
+    "bag.wake_factor",
+    "vehicle.mass",
+    "vehicle.drag_area",
+]
+PARAMETERS = {
+    "mortar": ["mortar.ejection_velocity", *COMMON],
+    "drogue": ["drogue.drag_area", "drogue.wake_factor", "drogue.mass", *COMMON],
+    # The default rocket burns out at 0.5 s, mid-way through the lines: gradients with
+    # respect to the total impulse and thrust move burnout.
+    "rocket": ["rocket.total_impulse", "rocket.thrust", "rocket.specific_impulse", *COMMON],
+}
+
+
+def _outputs(case):
+    result = simulate_case(case, save_series=False)
+    return {name: getattr(result, name) for name in OUTPUTS}
+
+
+_values = eqx.filter_jit(_outputs)
+_jacobian = eqx.filter_jit(jax.jacrev(_outputs))
+
+
+def _tight(default_dict, system):
+    default_dict["simulation"].update(rtol=1e-11, atol=1e-11, max_steps=4096)
+    default_dict["mortar"]["ejection_velocity"] = 45.0  # tension stays positive
+    return canonical_case(case_from_dict(default_dict, system=system))
+
+
+@pytest.fixture(scope="module")
+def cases():
+    import tomllib
+
+    from conftest import DEFAULT_CASE
+
+    out = {}
+    for system in PARAMETERS:
+        d = tomllib.loads(DEFAULT_CASE.read_text())
+        case = _tight(d, system)
+        out[system] = (case, _jacobian(case), _values(case))
+    return out
+
+
+@pytest.mark.parametrize(
+    "system,path", [(s, p) for s, paths in PARAMETERS.items() for p in paths]
+)
+def test_gradient_matches_central_difference(cases, system, path):
+    case, jacobian, values = cases[system]
+    value = float(get_parameter(case, path))
+    step = 1e-5 * abs(value)
+    plus = _values(canonical_case(set_parameter(case, path, value + step)))
+    minus = _values(canonical_case(set_parameter(case, path, value - step)))
+    for name in OUTPUTS:
+        ad = float(get_parameter(jacobian[name], path))
+        fd = (float(plus[name]) - float(minus[name])) / (2 * step)
+        scale = max(abs(fd), 1e-6 * abs(float(values[name])) / abs(value), 1e-9)
+        assert np.isfinite(ad)
+        assert abs(ad - fd) <= 1e-4 * scale, (name, ad, fd)
+
+
+def test_gradients_finite_under_vmap_with_stall_and_time_limit(cases):
+    case, _, _ = cases["drogue"]
+    drag_areas = jnp.array([0.05, 0.5, 2.0, 6.0])  # stall, ..., full stretch
+    limits = jnp.array([20.0, 20.0, 2.0, 20.0])  # the third hits the time limit
+
+    def build(area, limit):
+        c = eqx.tree_at(lambda c: c.drogue.drag_area, case, area)
+        return eqx.tree_at(lambda c: c.simulation.time_limit, c, limit)
+
+    batch = jax.vmap(build)(drag_areas, limits)
+    jac = eqx.filter_jit(jax.vmap(jax.jacrev(_outputs)))(batch)
+    values = eqx.filter_jit(jax.vmap(lambda c: simulate_case(c, save_series=False)))(batch)
+    assert set(np.asarray(values.status._value).tolist()) == {0, 1, 2}
+    for leaf in jax.tree.leaves(jac):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    # Each element's gradient equals the unbatched gradient.
+    for i in range(len(drag_areas)):
+        single = _jacobian(canonical_case(build(drag_areas[i], limits[i])))
+        for name in OUTPUTS:
+            np.testing.assert_allclose(
+                jac[name].drogue.drag_area[i], single[name].drogue.drag_area, rtol=1e-10, atol=1e-12
+            )
+
+
+def test_stall_time_gradient(cases):
+    # A stall's time is located by root finding, so it is differentiable too.
+    case, _, _ = cases["mortar"]
+    case = canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0))
+    jac = _jacobian(case)
+    step = 1e-5 * 9.0
+    plus = _values(canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0 + step)))
+    minus = _values(canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0 - step)))
+    for name in ("deployment_time", "deployed_length"):
+        fd = (float(plus[name]) - float(minus[name])) / (2 * step)
+        ad = float(jac[name].mortar.ejection_velocity)
+        assert abs(ad - fd) <= 1e-4 * abs(fd), (name, ad, fd)

@@ -1,0 +1,258 @@
+"""The simulation against an independent scipy reference, closed-form limits and a
+conservation law."""
+
+import copy
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from reference import reference_simulate
+
+import deployjax
+from deployjax._casefile import case_from_dict
+from deployjax._dynamics import segment_at, tension_profile, unfurled_mass_to
+from deployjax._simulate import simulate, simulate_case
+from deployjax._status import Status, status_name
+
+SYSTEMS = ("mortar", "drogue", "rocket")
+
+
+def _three_sections(d):
+    d["parachute"]["sections"] = [
+        {"name": "riser", "length": 8.0, "mass": 2.0, "friction": 15.0,
+         "pressure_parameter": 0.02},
+        {"name": "suspension lines", "length": 24.0, "mass": 4.0, "friction": 30.0,
+         "pressure_parameter": 0.05},
+        {"name": "canopy", "length": 12.0, "mass": 22.0, "friction": 60.0,
+         "pressure_parameter": 0.10},
+    ]
+    return d
+
+
+def _stall(d):
+    d["mortar"]["ejection_velocity"] = 9.0
+    return d
+
+
+def _assert_matches_reference(d, system=None):
+    ref = reference_simulate(d, system)
+    result = simulate(case_from_dict(d, system=system))
+    assert status_name(result.status) == ref["status"]
+    np.testing.assert_allclose(result.deployment_time, ref["deployment_time"], rtol=1e-6)
+    np.testing.assert_allclose(result.deployed_length, ref["deployed_length"], rtol=1e-6)
+    if ref["status"] == "stall":
+        assert abs(float(result.rate_at_end)) < 1e-6
+    else:
+        np.testing.assert_allclose(result.rate_at_end, ref["rate_at_end"], rtol=1e-5)
+    np.testing.assert_allclose(
+        result.vehicle_velocity_at_end, ref["vehicle_velocity_at_end"], rtol=1e-7
+    )
+    scale = max(abs(ref["min_tension"]), 1.0)
+    assert abs(float(result.min_tension) - ref["min_tension"]) < 1e-5 * scale
+    return result, ref
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_default_case_matches_reference(default_dict, system):
+    result, ref = _assert_matches_reference(default_dict, system)
+    assert ref["status"] == "full_stretch"
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_three_sections_match_reference(default_dict, system):
+    _assert_matches_reference(_three_sections(default_dict), system)
+
+
+def test_stall_matches_reference(default_dict):
+    result, ref = _assert_matches_reference(_stall(default_dict), "mortar")
+    assert ref["status"] == "stall"
+    assert result.status == Status.stall
+
+
+def test_drogue_stall_and_time_limit_match_reference(default_dict):
+    d = copy.deepcopy(default_dict)
+    d["drogue"]["drag_area"] = 0.05
+    _, ref = _assert_matches_reference(d, "drogue")
+    assert ref["status"] == "stall"
+    d = copy.deepcopy(default_dict)
+    d["simulation"]["time_limit"] = 2.0
+    _, ref = _assert_matches_reference(d, "drogue")
+    assert ref["status"] == "time_limit"
+
+
+def test_rocket_burnout_after_full_stretch_and_climbing_flight(default_dict):
+    d = _three_sections(default_dict)
+    d["rocket"]["total_impulse"] = 6000.0  # burns past full stretch
+    d["flight"]["flight_path_angle"] = 25.0
+    _assert_matches_reference(d, "rocket")
+
+
+def test_us1976_atmosphere_descending(default_dict):
+    d = default_dict
+    d["atmosphere"] = {"model": "us1976"}
+    d["flight"].update(altitude=12000.0, velocity=150.0, flight_path_angle=-60.0)
+    atmosphere = deployjax.US1976Atmosphere()
+    ref = reference_simulate(
+        d, "drogue",
+        density=lambda h: np.asarray(atmosphere.density_at(jnp.asarray(h))),
+        pressure=lambda h: np.asarray(atmosphere.pressure_at(jnp.asarray(h))),
+    )
+    result = simulate(case_from_dict(d, system="drogue"))
+    np.testing.assert_allclose(result.deployment_time, ref["deployment_time"], rtol=1e-6)
+    np.testing.assert_allclose(result.rate_at_end, ref["rate_at_end"], rtol=1e-5)
+    np.testing.assert_allclose(result.altitude_at_end, ref["altitude_at_end"], rtol=1e-8)
+
+
+def _vacuum(d, sections):
+    d["atmosphere"] = {"model": "constant", "density": 0.0, "pressure": 0.0}
+    d["parachute"]["sections"] = sections
+    return d
+
+
+def test_closed_form_no_aerodynamics_no_resistance(default_dict):
+    # Eq. (1) reduces to xddot = -m' xdot^2 / (m_v + m' x): (m_v + m' x) xdot is
+    # constant, so xdot = xdot0 m_v / (m_v + m' x), t = (x + m' x^2 / (2 m_v)) / xdot0
+    # and T_V = m' xdot^2 m_v / (m_v + m' x).
+    length, mass, vehicle_mass, rate0 = 40.0, 8.0, 800.0, 30.0
+    d = _vacuum(default_dict, [{"name": "all", "length": length, "mass": mass,
+                                "friction": 0.0, "pressure_parameter": 0.0}])
+    d["mortar"]["ejection_velocity"] = rate0
+    d["vehicle"]["mass"] = vehicle_mass
+    result = simulate(case_from_dict(d))
+    density = mass / length
+    t_full = (length + density * length**2 / (2 * vehicle_mass)) / rate0
+    rate_full = rate0 * vehicle_mass / (vehicle_mass + mass)
+    assert result.status == Status.full_stretch
+    np.testing.assert_allclose(result.deployment_time, t_full, rtol=1e-8)
+    np.testing.assert_allclose(result.rate_at_end, rate_full, rtol=1e-8)
+    history = result.history()
+    x = history["x"]
+    np.testing.assert_allclose(history["rate"], rate0 * vehicle_mass / (vehicle_mass + density * x), rtol=1e-8)
+    np.testing.assert_allclose(history["t"], (x + density * x**2 / (2 * vehicle_mass)) / rate0, rtol=1e-8, atol=1e-12)
+    tension = density * history["rate"] ** 2 * vehicle_mass / (vehicle_mass + density * x)
+    np.testing.assert_allclose(history["tension"], tension, rtol=1e-8)
+    # Tension falls monotonically: its minimum is at full stretch.
+    np.testing.assert_allclose(result.min_tension, tension[-1], rtol=1e-8)
+    np.testing.assert_allclose(result.min_tension_time, t_full, rtol=1e-8)
+
+
+@pytest.mark.parametrize("system", ["mortar", "drogue"])
+def test_momentum_conserved_without_external_forces(default_dict, system):
+    # Density 0 and level flight remove drag and gravity: the momentum of vehicle,
+    # unfurled parachute and bag (bag velocity v - xdot, eq. A2) must be constant,
+    # with friction and the pressure term (p_inf > 0) acting inside the system.
+    d = _three_sections(default_dict)
+    d["atmosphere"] = {"model": "constant", "density": 0.0, "pressure": 287.0}
+    d["drogue"]["initial_rate"] = 45.0  # no drag in vacuum: thrown like a mortar
+    d["mortar"]["ejection_velocity"] = 45.0
+    case = case_from_dict(d, system=system)
+    result = simulate(case)
+    assert result.status == Status.full_stretch
+    h = result.history()
+    unfurled = np.asarray(unfurled_mass_to(case.parachute, jnp.asarray(h["x"])))
+    extractor = d["drogue"]["mass"] if system == "drogue" else 0.0
+    exit_mass = sum(s["mass"] for s in d["parachute"]["sections"]) - unfurled
+    exit_mass = exit_mass + d["bag"]["mass"] + extractor
+    momentum = (d["vehicle"]["mass"] + unfurled) * h["vehicle_velocity"] + exit_mass * (
+        h["vehicle_velocity"] - h["rate"]
+    )
+    np.testing.assert_allclose(momentum, momentum[0], rtol=1e-10)
+    # ... while energy is dissipated (friction and inelastic pick-up of the lines).
+    assert h["vehicle_velocity"][-1] < h["vehicle_velocity"][0]
+
+
+def test_tension_profile_eq6(default_dict):
+    case = case_from_dict(default_dict)
+    result = simulate(case)
+    h = result.history()
+    i = len(h["t"]) // 3
+    state = jnp.array([h["x"][i], h["rate"][i], h["vehicle_velocity"][i], h["altitude"][i]])
+    section = int(np.searchsorted(np.cumsum([s.length for s in case.parachute.sections]), h["x"][i]))
+    segment = segment_at(case, section, False)
+    distance = jnp.linspace(0.0, state[0], 50)
+    profile = np.asarray(tension_profile(state, case, segment, distance))
+    np.testing.assert_allclose(profile[0], h["tension"][i], rtol=1e-12)
+    # At the bag mouth: m' xdot^2 + F_re (eq. A3).
+    s = default_dict["parachute"]["sections"][section]
+    rate = float(state[1])
+    k_rate = s["pressure_parameter"] * rate
+    mouth = s["mass"] / s["length"] * rate**2 + s["friction"] + 287.0 * 0.2 * k_rate / (1 + k_rate)
+    np.testing.assert_allclose(profile[-1], mouth, rtol=1e-12)
+    # The vehicle decelerates, so the tension falls from the bag mouth to the vehicle:
+    # monotone in distance.
+    assert np.all(np.diff(profile) >= -1e-9)
+
+
+def test_vmap_equals_loop(default_dict):
+    case = case_from_dict(default_dict)
+    velocities = jnp.array([5.0, 20.0, 38.0, 55.0])
+    frictions = jnp.array([10.0, 30.0, 80.0, 300.0])
+
+    def build(v, f):
+        c = eqx.tree_at(lambda c: c.mortar.ejection_velocity, case, v)
+        return eqx.tree_at(lambda c: c.parachute.sections[1].friction, c, f)
+
+    batch = jax.vmap(build)(velocities, frictions)
+    batched = eqx.filter_jit(jax.vmap(lambda c: simulate_case(c, save_series=False)))(batch)
+    statuses = set()
+    for i in range(len(velocities)):
+        single = simulate(build(velocities[i], frictions[i]), save_series=False)
+        statuses.add(status_name(single.status))
+        assert int(batched.status._value[i]) == int(single.status._value)
+        for name in ("deployment_time", "deployed_length", "rate_at_end", "min_tension",
+                     "min_tension_time", "vehicle_velocity_at_end"):
+            np.testing.assert_allclose(getattr(batched, name)[i], getattr(single, name), rtol=1e-12, atol=1e-12)
+    assert statuses == {"stall", "full_stretch"}  # one stalled sample does not abort the batch
+
+
+def test_stall_at_start(default_dict):
+    d = default_dict
+    d["rocket"]["thrust"] = 50.0  # less than the bag friction: the pack never moves
+    result = simulate(case_from_dict(d, system="rocket"))
+    assert result.status == Status.stall
+    assert float(result.deployment_time) == 0.0
+    assert float(result.deployed_length) == 0.0
+
+
+def test_solver_failure_is_a_status(default_dict):
+    d = default_dict
+    d["simulation"]["max_steps"] = 3
+    result = simulate(case_from_dict(d))
+    assert result.status == Status.solver_failure
+    assert np.isfinite(float(result.deployment_time))
+
+
+def test_changing_a_value_does_not_recompile(default_dict):
+    from deployjax._simulate import _simulate_jit
+
+    case = case_from_dict(default_dict)
+    simulate(case)
+    before = _simulate_jit._cached._cache_size()
+    simulate(eqx.tree_at(lambda c: c.vehicle.mass, case, jnp.asarray(900.0)))
+    simulate(eqx.tree_at(lambda c: c.parachute.sections[0].length, case, jnp.asarray(25.0)))
+    assert _simulate_jit._cached._cache_size() == before
+
+
+def test_interior_minimum_of_tension(default_dict):
+    # Canopy only, drogue: T_V first falls then rises, so its minimum is inside the
+    # run, where the Hermite refinement (not a step point) must find it.
+    d = default_dict
+    d["parachute"]["sections"] = d["parachute"]["sections"][1:]
+    ref = reference_simulate(d, "drogue")
+    case = case_from_dict(d, system="drogue")
+    result = simulate(case)
+    assert 0.1 < ref["min_tension_time"] < ref["deployment_time"] - 0.1
+    np.testing.assert_allclose(result.min_tension, ref["min_tension"], rtol=1e-7)
+    np.testing.assert_allclose(result.min_tension_time, ref["min_tension_time"], rtol=1e-3)
+    # Its derivative is the envelope-theorem one: check against finite differences.
+    grad = eqx.filter_jit(jax.grad(lambda c: simulate_case(c, save_series=False).min_tension))
+    g = grad(case)
+    for where in (lambda c: c.drogue.drag_area, lambda c: c.parachute.sections[0].friction):
+        p = float(where(case))
+        step = 1e-5 * p
+        plus = simulate(eqx.tree_at(where, case, jnp.asarray(p + step)), save_series=False)
+        minus = simulate(eqx.tree_at(where, case, jnp.asarray(p - step)), save_series=False)
+        fd = (float(plus.min_tension) - float(minus.min_tension)) / (2 * step)
+        assert abs(float(where(g)) - fd) <= 1e-4 * abs(fd)
