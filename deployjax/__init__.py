@@ -6,63 +6,54 @@ import jax
 # checked against finite differences). Enabled before any array is created.
 jax.config.update("jax_enable_x64", True)
 
-from ._atmosphere import (  # noqa: E402
-    AbstractAtmosphere as AbstractAtmosphere,
-    ConstantAtmosphere as ConstantAtmosphere,
-    MarsAtmosphere as MarsAtmosphere,
-    US1976Atmosphere as US1976Atmosphere,
-)
-from ._case import (  # noqa: E402
-    Case as Case,
-    Constraints as Constraints,
-    Deployment as Deployment,
-    Simulation as Simulation,
-)
-from ._casefile import (  # noqa: E402
-    CaseError as CaseError,
-    case_from_dict as case_from_dict,
-    case_to_dict as case_to_dict,
-    default_case as default_case,
-    default_case_text as default_case_text,
-    dumps_case as dumps_case,
-    load_case as load_case,
-    loads_case as loads_case,
-    save_case as save_case,
-)
-from ._constants import STANDARD_GRAVITY as STANDARD_GRAVITY  # noqa: E402
-from ._parachute import Bag as Bag, Parachute as Parachute, Section as Section  # noqa: E402
-from ._paths import (  # noqa: E402
-    ParameterPathError as ParameterPathError,
-    get_parameter as get_parameter,
-    gradient_by_path as gradient_by_path,
-    parameter_paths as parameter_paths,
-    set_parameter as set_parameter,
-    set_parameters as set_parameters,
-)
-from ._plot import plot_deployment as plot_deployment  # noqa: E402
-from ._sensitivity import sensitivities as sensitivities  # noqa: E402
-from ._simulate import (  # noqa: E402
-    DeploymentResult as DeploymentResult,
-    Series as Series,
-    simulate as simulate,
-    simulate_case as simulate_case,
-)
-from ._status import Status as Status, status_name as status_name  # noqa: E402
-from ._systems import (  # noqa: E402
-    AbstractExtractionSystem as AbstractExtractionSystem,
-    Drogue as Drogue,
-    Mortar as Mortar,
-    Rocket as Rocket,
-)
-from ._dynamics import (  # noqa: E402
-    Forces as Forces,
-    Segment as Segment,
-    deployment_forces as deployment_forces,
-    segment_at as segment_at,
-    tension_profile as tension_profile,
-    unfurled_mass_to as unfurled_mass_to,
-)
-from ._resistance import unfurling_resistance as unfurling_resistance  # noqa: E402
-from ._vehicle import Flight as Flight, Planet as Planet, Vehicle as Vehicle  # noqa: E402
+from ._atmosphere import AbstractAtmosphere as AbstractAtmosphere
+from ._atmosphere import ConstantAtmosphere as ConstantAtmosphere
+from ._atmosphere import MarsAtmosphere as MarsAtmosphere
+from ._atmosphere import US1976Atmosphere as US1976Atmosphere
+from ._case import Case as Case
+from ._case import Constraints as Constraints
+from ._case import Deployment as Deployment
+from ._case import Simulation as Simulation
+from ._casefile import CaseError as CaseError
+from ._casefile import case_from_dict as case_from_dict
+from ._casefile import case_to_dict as case_to_dict
+from ._casefile import default_case as default_case
+from ._casefile import default_case_text as default_case_text
+from ._casefile import dumps_case as dumps_case
+from ._casefile import load_case as load_case
+from ._casefile import loads_case as loads_case
+from ._casefile import save_case as save_case
+from ._constants import STANDARD_GRAVITY as STANDARD_GRAVITY
+from ._dynamics import Forces as Forces
+from ._dynamics import Segment as Segment
+from ._dynamics import deployment_forces as deployment_forces
+from ._dynamics import segment_at as segment_at
+from ._dynamics import tension_profile as tension_profile
+from ._dynamics import unfurled_mass_to as unfurled_mass_to
+from ._parachute import Bag as Bag
+from ._parachute import Parachute as Parachute
+from ._parachute import Section as Section
+from ._paths import ParameterPathError as ParameterPathError
+from ._paths import get_parameter as get_parameter
+from ._paths import gradient_by_path as gradient_by_path
+from ._paths import parameter_paths as parameter_paths
+from ._paths import set_parameter as set_parameter
+from ._paths import set_parameters as set_parameters
+from ._plot import plot_deployment as plot_deployment
+from ._resistance import unfurling_resistance as unfurling_resistance
+from ._sensitivity import sensitivities as sensitivities
+from ._simulate import DeploymentResult as DeploymentResult
+from ._simulate import Series as Series
+from ._simulate import simulate as simulate
+from ._simulate import simulate_case as simulate_case
+from ._status import Status as Status
+from ._status import status_name as status_name
+from ._systems import AbstractExtractionSystem as AbstractExtractionSystem
+from ._systems import Drogue as Drogue
+from ._systems import Mortar as Mortar
+from ._systems import Rocket as Rocket
+from ._vehicle import Flight as Flight
+from ._vehicle import Planet as Planet
+from ._vehicle import Vehicle as Vehicle
 
 __version__ = "0.1.0"

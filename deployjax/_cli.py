@@ -113,7 +113,9 @@ def _cmd_sensitivities(args) -> int:
         rows.append((max(abs(v) for v in normalized), path, normalized))
     rows.sort(key=lambda r: -r[0])
     width = max(len(r[1]) for r in rows)
-    header = f"{'parameter':<{width}}" + "".join(f"  {n:>26}" for n in SENSITIVITY_OUTPUTS)
+    header = f"{'parameter':<{width}}" + "".join(
+        f"  {n:>26}" for n in SENSITIVITY_OUTPUTS
+    )
     print(header)
     for _, path, normalized in rows:
         cells = "".join(
@@ -134,16 +136,21 @@ def _parser() -> argparse.ArgumentParser:
             "rocket (NASA TN D-5619)."
         ),
     )
-    parser.add_argument("--version", action="version", version=f"deployjax {__version__}")
+    parser.add_argument(
+        "--version", action="version", version=f"deployjax {__version__}"
+    )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     def add_case_arguments(sub):
         sub.add_argument(
-            "case", nargs="?", metavar="CASE",
+            "case",
+            nargs="?",
+            metavar="CASE",
             help="TOML case file (default: the built-in default case)",
         )
         sub.add_argument(
-            "--system", choices=sorted(SYSTEMS),
+            "--system",
+            choices=sorted(SYSTEMS),
             help="run this extraction system instead of the case's deployment.system",
         )
         sub.add_argument("--json", action="store_true", help="print JSON on stdout")
@@ -158,7 +165,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     add_case_arguments(simulate)
     simulate.add_argument(
-        "--plot", metavar="FILE",
+        "--plot",
+        metavar="FILE",
         help="write the Figure 7 panels (distance, rate, tension vs time) to FILE",
     )
     simulate.set_defaults(func=_cmd_simulate)

@@ -14,8 +14,15 @@ import jax.numpy as jnp
 from ._case import Case
 from ._parachute import Parachute
 from ._resistance import unfurling_resistance
-from ._types import Array, BoolScalar, Float, FloatScalar, FloatScalarLike, IntScalar
-from ._types import State
+from ._types import (
+    Array,
+    BoolScalar,
+    Float,
+    FloatScalar,
+    FloatScalarLike,
+    IntScalar,
+    State,
+)
 
 
 class Segment(eqx.Module):
@@ -122,7 +129,9 @@ def deployment_forces(
     )
     # Eq. (4).
     line_tension = (
-        pickup + resistance + unfurled_mass * (vehicle_acceleration + gravity * sin_gamma)
+        pickup
+        + resistance
+        + unfurled_mass * (vehicle_acceleration + gravity * sin_gamma)
     )
     return Forces(
         unfurled_mass=unfurled_mass,

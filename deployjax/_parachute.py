@@ -4,7 +4,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from ._leaf import as_leaf
-from ._types import Float, FloatScalar, Array
+from ._types import Array, Float, FloatScalar
 
 
 class Section(eqx.Module):

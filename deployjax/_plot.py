@@ -23,13 +23,15 @@ def plot_deployment(
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    history = result.history()
+    history = result.history(points_per_step=8)
     t = history["t"]
     ends = np.cumsum([float(s.length) for s in case.parachute.sections])
     end_time = float(result.deployment_time)
     status = status_name(result.status)
 
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.5, 8.0), layout="constrained")
+    fig, axes = plt.subplots(
+        3, 1, sharex=True, figsize=(7.5, 8.0), layout="constrained"
+    )
     panels = [
         (history["x"], "Deployed distance x (m)"),
         (history["rate"], "Deployment rate dx/dt (m/s)"),
@@ -44,27 +46,54 @@ def plot_deployment(
     for i, (section, end) in enumerate(zip(case.parachute.sections, ends, strict=True)):
         x_axis.axhline(end, color="0.6", ls=":", lw=1.0)
         x_axis.annotate(
-            f"end of {section.name}", (t[0], end), xytext=(2, 2),
-            textcoords="offset points", fontsize=8, color="0.4",
+            f"end of {section.name}",
+            (t[0], end),
+            xytext=(2, 2),
+            textcoords="offset points",
+            fontsize=8,
+            color="0.4",
         )
         # Section jumps in time: where x reaches the section's end.
         if i < len(ends) - 1:
-            crossing = t[np.argmax(history["x"] >= end - 1e-9)] if np.any(
-                history["x"] >= end - 1e-9
-            ) else None
+            crossing = (
+                t[np.argmax(history["x"] >= end - 1e-9)]
+                if np.any(history["x"] >= end - 1e-9)
+                else None
+            )
             if crossing is not None:
                 for ax in axes[1:]:
                     ax.axvline(crossing, color="0.6", ls=":", lw=1.0)
+    system = case.system
+    burnout = getattr(system, "burnout_time", None)
+    if burnout is not None and float(burnout) < end_time:
+        for ax in axes[1:]:
+            ax.axvline(float(burnout), color="tab:orange", ls="-.", lw=1.0)
+        axes[1].annotate(
+            "burnout",
+            (float(burnout), axes[1].get_ylim()[1]),
+            xytext=(3, -12),
+            textcoords="offset points",
+            fontsize=8,
+            color="tab:orange",
+        )
     tension_axis = axes[2]
     tension_axis.axhline(float(case.constraints.min_tension), color="k", lw=0.8)
     tension_axis.plot(
-        [float(result.min_tension_time)], [float(result.min_tension)], "o",
-        color="tab:red", label=f"min $T_V$ = {float(result.min_tension):.1f} N",
+        [float(result.min_tension_time)],
+        [float(result.min_tension)],
+        "o",
+        color="tab:red",
+        label=f"min $T_V$ = {float(result.min_tension):.1f} N",
     )
     tension_axis.legend(loc="best", fontsize=9)
     axes[0].text(
-        end_time, axes[0].get_ylim()[0], f" {status}\n t = {end_time:.3f} s",
-        color="tab:red", fontsize=9, va="bottom",
+        end_time,
+        axes[0].get_ylim()[0],
+        f"{status}\nt = {end_time:.3f} s ",
+        color="tab:red",
+        fontsize=9,
+        va="bottom",
+        ha="right",
     )
     axes[-1].set_xlabel("Time t (s)")
     fig.suptitle(title or f"{case.name} - {case.deployment.system}", fontsize=11)

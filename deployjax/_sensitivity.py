@@ -5,19 +5,35 @@ import jax
 
 from ._case import Case
 from ._paths import gradient_by_path
-from ._simulate import simulate_case
+from ._simulate import canonical_case, simulate_case
 
 #: The results whose sensitivities are reported, in order.
 SENSITIVITY_OUTPUTS: tuple[str, ...] = ("deployment_time", "rate_at_end", "min_tension")
+#: Every differentiable scalar result :func:`result_jacobian` returns.
+DIFFERENTIABLE_OUTPUTS: tuple[str, ...] = (
+    *SENSITIVITY_OUTPUTS,
+    "deployed_length",
+    "vehicle_velocity_at_end",
+)
+
+
+def _outputs(case: Case):
+    result = simulate_case(case, save_series=False)
+    return {name: getattr(result, name) for name in DIFFERENTIABLE_OUTPUTS}
 
 
 @eqx.filter_jit
-def _jacobian(case: Case):
-    def outputs(case_):
-        result = simulate_case(case_, save_series=False)
-        return {name: getattr(result, name) for name in SENSITIVITY_OUTPUTS}
+def result_values(case: Case) -> dict:
+    """The scalar results of :data:`DIFFERENTIABLE_OUTPUTS` (jitted)."""
+    return _outputs(case)
 
-    return jax.jacrev(outputs)(case), outputs(case)
+
+@eqx.filter_jit
+def result_jacobian(case: Case) -> dict:
+    """``{output: d output / d case}`` for :data:`DIFFERENTIABLE_OUTPUTS`, each a
+    Case-shaped pytree of derivatives, by one reverse-mode pass per output (jitted:
+    compiled once per case structure)."""
+    return jax.jacrev(_outputs)(case)
 
 
 def sensitivities(case: Case) -> dict[str, dict[str, float]]:
@@ -28,7 +44,7 @@ def sensitivities(case: Case) -> dict[str, dict[str, float]]:
     the case that the simulation reads (the active system's table, not the other
     systems' nor ``[constraints]``). Units: output unit per parameter unit.
     """
-    jacobian, _ = _jacobian(case)
+    jacobian = result_jacobian(canonical_case(case))
     return {
         name: {
             path: value

@@ -38,12 +38,16 @@ class Series(eqx.Module):
     Attributes:
         time: s. state: ``(x, rate, vehicle_velocity, altitude)``.
         tension: T_V, eq. (4) (N). valid: which points are real.
+        state_rate, tension_rate: time derivatives of state and tension, for
+            interpolation between the saved points.
     """
 
     time: Float[Array, "segments points"]
     state: Float[Array, "segments points 4"]
     tension: Float[Array, "segments points"]
     valid: Array
+    state_rate: Float[Array, "segments points 4"]
+    tension_rate: Float[Array, "segments points"]
 
 
 class DeploymentResult(eqx.Module):
@@ -76,29 +80,63 @@ class DeploymentResult(eqx.Module):
     num_steps: IntScalar
     series: Series | None
 
-    def history(self) -> dict[str, "jax.Array"]:
+    def history(self, points_per_step: int = 1) -> dict[str, "np.ndarray"]:
         """The saved series as flat NumPy arrays in time order (unbatched results).
 
         Keys: ``t``, ``x``, ``rate``, ``vehicle_velocity``, ``altitude``,
-        ``tension``. At a section jump both sides appear, at the same time.
+        ``tension``. At a section jump both sides appear, at the same time. With
+        ``points_per_step > 1`` each solver step is filled in by cubic Hermite
+        interpolation (values and time derivatives at both ends, fourth-order
+        accurate), for smooth plots; ``1`` gives the solver's own points.
         """
         import numpy as np
 
         if self.series is None:
             raise ValueError("this result was computed with save_series=False")
-        valid = np.asarray(self.series.valid).reshape(-1)
-        time = np.asarray(self.series.time).reshape(-1)[valid]
-        state = np.asarray(self.series.state).reshape(-1, 4)[valid]
-        tension = np.asarray(self.series.tension).reshape(-1)[valid]
-        order = np.argsort(time, kind="stable")
+        series = jax.tree.map(np.asarray, self.series)
+        columns = ("x", "rate", "vehicle_velocity", "altitude")
+        pieces: list[dict[str, np.ndarray]] = []
+        for seg in range(series.time.shape[0]):
+            valid = series.valid[seg]
+            if not valid.any():
+                continue
+            t = series.time[seg][valid]
+            values = np.column_stack(
+                [series.state[seg][valid], series.tension[seg][valid]]
+            )
+            slopes = np.column_stack(
+                [series.state_rate[seg][valid], series.tension_rate[seg][valid]]
+            )
+            if points_per_step > 1 and len(t) > 1:
+                t, values = _hermite_fill(t, values, slopes, points_per_step)
+            piece = {"t": t, "tension": values[:, 4]}
+            piece.update({name: values[:, i] for i, name in enumerate(columns)})
+            pieces.append(piece)
         return {
-            "t": time[order],
-            "x": state[order, 0],
-            "rate": state[order, 1],
-            "vehicle_velocity": state[order, 2],
-            "altitude": state[order, 3],
-            "tension": tension[order],
+            key: np.concatenate([p[key] for p in pieces])
+            for key in ("t", *columns, "tension")
         }
+
+
+def _hermite_fill(t, values, slopes, points_per_step):
+    """Cubic Hermite interpolation of ``values`` (points x columns) between the
+    points ``t``, ``points_per_step`` sub-points per interval (NumPy)."""
+    import numpy as np
+
+    s = np.linspace(0.0, 1.0, points_per_step, endpoint=False)[None, :, None]
+    h = np.diff(t)[:, None, None]
+    v0, v1 = values[:-1, None, :], values[1:, None, :]
+    d0, d1 = slopes[:-1, None, :] * h, slopes[1:, None, :] * h
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    filled = h00 * v0 + h10 * d0 + h01 * v1 + h11 * d1
+    times = t[:-1, None] + s[..., 0] * h[..., 0]
+    return (
+        np.concatenate([times.reshape(-1), t[-1:]]),
+        np.concatenate([filled.reshape(-1, values.shape[1]), values[-1:]]),
+    )
 
 
 def _hermite_minimum(time, value, slope, valid):
@@ -147,34 +185,39 @@ def _hermite_minimum(time, value, slope, valid):
     return values[index], times[index], start, is_interval
 
 
+def _runge_kutta(state, t0, t1, args, substeps: int = 4):
+    """Classical fourth-order Runge-Kutta from t0 to t1 in ``substeps`` equal steps.
+
+    Used inside one accepted solver step (to reach the time of a tension minimum),
+    where the local error ``(t1 - t0)^5 / substeps^4`` is far below the solver's.
+    """
+    step = (t1 - t0) / substeps
+
+    def body(i, y):
+        t = t0 + i * step
+        k1 = vector_field(t, y, args)
+        k2 = vector_field(t + step / 2, y + step / 2 * k1, args)
+        k3 = vector_field(t + step / 2, y + step / 2 * k2, args)
+        k4 = vector_field(t + step, y + step * k3, args)
+        return y + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    return jax.lax.fori_loop(0, substeps, body, state)
+
+
 def _refine_minimum(case, segment, value, time, times, states, start, interior):
     """Polish an interior minimum of T_V found by :func:`_hermite_minimum`.
 
     The cubic's estimate t* of the minimum's time is kept fixed (no gradient flows
     through it: at a minimum dT_V/dt = 0, the envelope theorem), the state is
-    integrated from the step point before it to t*, and one Newton step on
+    integrated from the step point before it to t* (:func:`_runge_kutta`), and one Newton step on
     dT_V/dt = 0 gives ``T - T'^2 / (2 T'')``: the minimum to third order in the error
     of t*, with the exact envelope-theorem derivative.
     """
     safe_start = jnp.where(interior, times[start], 0.0)
     t_star = jnp.where(interior, jax.lax.stop_gradient(time), safe_start)
     t_star = jnp.maximum(t_star, safe_start)
-    solution = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field),
-        diffrax.Tsit5(),
-        t0=safe_start,
-        t1=t_star,
-        dt0=None,
-        y0=jnp.where(interior, states[start], states[0] * 0.0),
-        args=(case, segment),
-        saveat=diffrax.SaveAt(t1=True),
-        stepsize_controller=diffrax.PIDController(
-            rtol=case.simulation.rtol, atol=case.simulation.atol
-        ),
-        max_steps=64,
-        throw=False,
-    )
-    state = solution.ys[-1]
+    y_start = jnp.where(interior, states[start], jnp.zeros_like(states[0]))
+    state = _runge_kutta(y_start, safe_start, t_star, (case, segment))
     tension, rate, curvature = tension_curvature(t_star, state, case, segment)
     convex = interior & (curvature > 0)
     safe_curvature = jnp.where(convex, curvature, 1.0)
@@ -239,7 +282,7 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
     def save(t, y, args):
         case_, segment = args
         tension, tension_rate = tension_and_rate(t, y, case_, segment)
-        return y, tension, tension_rate
+        return y, tension, tension_rate, vector_field(t, y, args)
 
     event = diffrax.Event(
         cond_fn=(boundary, stall),
@@ -280,7 +323,7 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
         steps, final = solution.ys
         step_times, final_times = solution.ts
         final_time = final_times[-1]
-        final_state, _, _ = final
+        final_state = final[0]
         final_state = final_state[-1]
 
         ok = (solution.result == diffrax.RESULTS.successful) | (
@@ -303,9 +346,11 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
         states = jnp.concatenate([steps[0], final[0]])
         tensions = jnp.concatenate([steps[1], final[1]])
         slopes = jnp.concatenate([steps[2], final[2]])
+        derivatives = jnp.concatenate([steps[3], final[3]])
         order = jnp.argsort(times)
         times, states = times[order], states[order]
         tensions, slopes = tensions[order], slopes[order]
+        derivatives = derivatives[order]
         valid = active & ok & jnp.isfinite(times)
         seg_min, seg_min_time, start, interior = _hermite_minimum(
             times, tensions, slopes, valid
@@ -329,12 +374,15 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
             status=status,
             min_tension=jnp.where(better, seg_min, carry.min_tension),
             min_tension_time=jnp.where(better, seg_min_time, carry.min_tension_time),
-            num_steps=carry.num_steps + jnp.where(active, solution.stats["num_accepted_steps"], 0),
+            num_steps=carry.num_steps
+            + jnp.where(active, solution.stats["num_accepted_steps"], 0),
         )
         series = Series(
             time=jnp.where(valid, times, jnp.inf),
             state=jnp.where(valid[:, None], states, jnp.inf),
             tension=jnp.where(valid, tensions, jnp.inf),
+            state_rate=jnp.where(valid[:, None], derivatives, jnp.inf),
+            tension_rate=jnp.where(valid, slopes, jnp.inf),
             valid=valid,
         )
         return new, (series if save_series else None)

@@ -7,7 +7,9 @@ import pytest
 
 jax.config.update("jax_enable_x64", True)
 
-DEFAULT_CASE = Path(__file__).resolve().parents[1] / "deployjax" / "cases" / "default.toml"
+DEFAULT_CASE = (
+    Path(__file__).resolve().parents[1] / "deployjax" / "cases" / "default.toml"
+)
 
 
 @pytest.fixture

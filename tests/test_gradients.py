@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 
 from deployjax import case_from_dict, get_parameter, set_parameter
+from deployjax._sensitivity import (
+    DIFFERENTIABLE_OUTPUTS,
+    _outputs,
+    result_jacobian,
+    result_values,
+)
 from deployjax._simulate import canonical_case, simulate_case
 
-OUTPUTS = ("deployment_time", "rate_at_end", "min_tension", "deployed_length")
+OUTPUTS = DIFFERENTIABLE_OUTPUTS
 
 COMMON = [
     "parachute.sections[0].length",
@@ -29,17 +35,17 @@ PARAMETERS = {
     "drogue": ["drogue.drag_area", "drogue.wake_factor", "drogue.mass", *COMMON],
     # The default rocket burns out at 0.5 s, mid-way through the lines: gradients with
     # respect to the total impulse and thrust move burnout.
-    "rocket": ["rocket.total_impulse", "rocket.thrust", "rocket.specific_impulse", *COMMON],
+    "rocket": [
+        "rocket.total_impulse",
+        "rocket.thrust",
+        "rocket.specific_impulse",
+        *COMMON,
+    ],
 }
 
 
-def _outputs(case):
-    result = simulate_case(case, save_series=False)
-    return {name: getattr(result, name) for name in OUTPUTS}
-
-
-_values = eqx.filter_jit(_outputs)
-_jacobian = eqx.filter_jit(jax.jacrev(_outputs))
+_values = result_values
+_jacobian = result_jacobian
 
 
 def _tight(default_dict, system):
@@ -90,7 +96,9 @@ def test_gradients_finite_under_vmap_with_stall_and_time_limit(cases):
 
     batch = jax.vmap(build)(drag_areas, limits)
     jac = eqx.filter_jit(jax.vmap(jax.jacrev(_outputs)))(batch)
-    values = eqx.filter_jit(jax.vmap(lambda c: simulate_case(c, save_series=False)))(batch)
+    values = eqx.filter_jit(jax.vmap(lambda c: simulate_case(c, save_series=False)))(
+        batch
+    )
     assert set(np.asarray(values.status._value).tolist()) == {0, 1, 2}
     for leaf in jax.tree.leaves(jac):
         assert np.all(np.isfinite(np.asarray(leaf)))
@@ -99,7 +107,10 @@ def test_gradients_finite_under_vmap_with_stall_and_time_limit(cases):
         single = _jacobian(canonical_case(build(drag_areas[i], limits[i])))
         for name in OUTPUTS:
             np.testing.assert_allclose(
-                jac[name].drogue.drag_area[i], single[name].drogue.drag_area, rtol=1e-10, atol=1e-12
+                jac[name].drogue.drag_area[i],
+                single[name].drogue.drag_area,
+                rtol=1e-10,
+                atol=1e-12,
             )
 
 
@@ -109,8 +120,12 @@ def test_stall_time_gradient(cases):
     case = canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0))
     jac = _jacobian(case)
     step = 1e-5 * 9.0
-    plus = _values(canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0 + step)))
-    minus = _values(canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0 - step)))
+    plus = _values(
+        canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0 + step))
+    )
+    minus = _values(
+        canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0 - step))
+    )
     for name in ("deployment_time", "deployed_length"):
         fd = (float(plus[name]) - float(minus[name])) / (2 * step)
         ad = float(jac[name].mortar.ejection_velocity)

@@ -21,12 +21,27 @@ SYSTEMS = ("mortar", "drogue", "rocket")
 
 def _three_sections(d):
     d["parachute"]["sections"] = [
-        {"name": "riser", "length": 8.0, "mass": 2.0, "friction": 15.0,
-         "pressure_parameter": 0.02},
-        {"name": "suspension lines", "length": 24.0, "mass": 4.0, "friction": 30.0,
-         "pressure_parameter": 0.05},
-        {"name": "canopy", "length": 12.0, "mass": 22.0, "friction": 60.0,
-         "pressure_parameter": 0.10},
+        {
+            "name": "riser",
+            "length": 8.0,
+            "mass": 2.0,
+            "friction": 15.0,
+            "pressure_parameter": 0.02,
+        },
+        {
+            "name": "suspension lines",
+            "length": 24.0,
+            "mass": 4.0,
+            "friction": 30.0,
+            "pressure_parameter": 0.05,
+        },
+        {
+            "name": "canopy",
+            "length": 12.0,
+            "mass": 22.0,
+            "friction": 60.0,
+            "pressure_parameter": 0.10,
+        },
     ]
     return d
 
@@ -40,8 +55,12 @@ def _assert_matches_reference(d, system=None):
     ref = reference_simulate(d, system)
     result = simulate(case_from_dict(d, system=system))
     assert status_name(result.status) == ref["status"]
-    np.testing.assert_allclose(result.deployment_time, ref["deployment_time"], rtol=1e-6)
-    np.testing.assert_allclose(result.deployed_length, ref["deployed_length"], rtol=1e-6)
+    np.testing.assert_allclose(
+        result.deployment_time, ref["deployment_time"], rtol=1e-6
+    )
+    np.testing.assert_allclose(
+        result.deployed_length, ref["deployed_length"], rtol=1e-6
+    )
     if ref["status"] == "stall":
         assert abs(float(result.rate_at_end)) < 1e-6
     else:
@@ -95,14 +114,19 @@ def test_us1976_atmosphere_descending(default_dict):
     d["flight"].update(altitude=12000.0, velocity=150.0, flight_path_angle=-60.0)
     atmosphere = deployjax.US1976Atmosphere()
     ref = reference_simulate(
-        d, "drogue",
+        d,
+        "drogue",
         density=lambda h: np.asarray(atmosphere.density_at(jnp.asarray(h))),
         pressure=lambda h: np.asarray(atmosphere.pressure_at(jnp.asarray(h))),
     )
     result = simulate(case_from_dict(d, system="drogue"))
-    np.testing.assert_allclose(result.deployment_time, ref["deployment_time"], rtol=1e-6)
+    np.testing.assert_allclose(
+        result.deployment_time, ref["deployment_time"], rtol=1e-6
+    )
     np.testing.assert_allclose(result.rate_at_end, ref["rate_at_end"], rtol=1e-5)
-    np.testing.assert_allclose(result.altitude_at_end, ref["altitude_at_end"], rtol=1e-8)
+    np.testing.assert_allclose(
+        result.altitude_at_end, ref["altitude_at_end"], rtol=1e-8
+    )
 
 
 def _vacuum(d, sections):
@@ -116,8 +140,18 @@ def test_closed_form_no_aerodynamics_no_resistance(default_dict):
     # constant, so xdot = xdot0 m_v / (m_v + m' x), t = (x + m' x^2 / (2 m_v)) / xdot0
     # and T_V = m' xdot^2 m_v / (m_v + m' x).
     length, mass, vehicle_mass, rate0 = 40.0, 8.0, 800.0, 30.0
-    d = _vacuum(default_dict, [{"name": "all", "length": length, "mass": mass,
-                                "friction": 0.0, "pressure_parameter": 0.0}])
+    d = _vacuum(
+        default_dict,
+        [
+            {
+                "name": "all",
+                "length": length,
+                "mass": mass,
+                "friction": 0.0,
+                "pressure_parameter": 0.0,
+            }
+        ],
+    )
     d["mortar"]["ejection_velocity"] = rate0
     d["vehicle"]["mass"] = vehicle_mass
     result = simulate(case_from_dict(d))
@@ -129,9 +163,18 @@ def test_closed_form_no_aerodynamics_no_resistance(default_dict):
     np.testing.assert_allclose(result.rate_at_end, rate_full, rtol=1e-8)
     history = result.history()
     x = history["x"]
-    np.testing.assert_allclose(history["rate"], rate0 * vehicle_mass / (vehicle_mass + density * x), rtol=1e-8)
-    np.testing.assert_allclose(history["t"], (x + density * x**2 / (2 * vehicle_mass)) / rate0, rtol=1e-8, atol=1e-12)
-    tension = density * history["rate"] ** 2 * vehicle_mass / (vehicle_mass + density * x)
+    np.testing.assert_allclose(
+        history["rate"], rate0 * vehicle_mass / (vehicle_mass + density * x), rtol=1e-8
+    )
+    np.testing.assert_allclose(
+        history["t"],
+        (x + density * x**2 / (2 * vehicle_mass)) / rate0,
+        rtol=1e-8,
+        atol=1e-12,
+    )
+    tension = (
+        density * history["rate"] ** 2 * vehicle_mass / (vehicle_mass + density * x)
+    )
     np.testing.assert_allclose(history["tension"], tension, rtol=1e-8)
     # Tension falls monotonically: its minimum is at full stretch.
     np.testing.assert_allclose(result.min_tension, tension[-1], rtol=1e-8)
@@ -168,8 +211,14 @@ def test_tension_profile_eq6(default_dict):
     result = simulate(case)
     h = result.history()
     i = len(h["t"]) // 3
-    state = jnp.array([h["x"][i], h["rate"][i], h["vehicle_velocity"][i], h["altitude"][i]])
-    section = int(np.searchsorted(np.cumsum([s.length for s in case.parachute.sections]), h["x"][i]))
+    state = jnp.array(
+        [h["x"][i], h["rate"][i], h["vehicle_velocity"][i], h["altitude"][i]]
+    )
+    section = int(
+        np.searchsorted(
+            np.cumsum([s.length for s in case.parachute.sections]), h["x"][i]
+        )
+    )
     segment = segment_at(case, section, False)
     distance = jnp.linspace(0.0, state[0], 50)
     profile = np.asarray(tension_profile(state, case, segment, distance))
@@ -178,7 +227,11 @@ def test_tension_profile_eq6(default_dict):
     s = default_dict["parachute"]["sections"][section]
     rate = float(state[1])
     k_rate = s["pressure_parameter"] * rate
-    mouth = s["mass"] / s["length"] * rate**2 + s["friction"] + 287.0 * 0.2 * k_rate / (1 + k_rate)
+    mouth = (
+        s["mass"] / s["length"] * rate**2
+        + s["friction"]
+        + 287.0 * 0.2 * k_rate / (1 + k_rate)
+    )
     np.testing.assert_allclose(profile[-1], mouth, rtol=1e-12)
     # The vehicle decelerates, so the tension falls from the bag mouth to the vehicle:
     # monotone in distance.
@@ -195,16 +248,29 @@ def test_vmap_equals_loop(default_dict):
         return eqx.tree_at(lambda c: c.parachute.sections[1].friction, c, f)
 
     batch = jax.vmap(build)(velocities, frictions)
-    batched = eqx.filter_jit(jax.vmap(lambda c: simulate_case(c, save_series=False)))(batch)
+    batched = eqx.filter_jit(jax.vmap(lambda c: simulate_case(c, save_series=False)))(
+        batch
+    )
     statuses = set()
     for i in range(len(velocities)):
         single = simulate(build(velocities[i], frictions[i]), save_series=False)
         statuses.add(status_name(single.status))
         assert int(batched.status._value[i]) == int(single.status._value)
-        for name in ("deployment_time", "deployed_length", "rate_at_end", "min_tension",
-                     "min_tension_time", "vehicle_velocity_at_end"):
-            np.testing.assert_allclose(getattr(batched, name)[i], getattr(single, name), rtol=1e-12, atol=1e-12)
-    assert statuses == {"stall", "full_stretch"}  # one stalled sample does not abort the batch
+        for name in (
+            "deployment_time",
+            "deployed_length",
+            "rate_at_end",
+            "min_tension",
+            "min_tension_time",
+            "vehicle_velocity_at_end",
+        ):
+            np.testing.assert_allclose(
+                getattr(batched, name)[i], getattr(single, name), rtol=1e-12, atol=1e-12
+            )
+    assert statuses == {
+        "stall",
+        "full_stretch",
+    }  # one stalled sample does not abort the batch
 
 
 def test_stall_at_start(default_dict):
@@ -231,7 +297,9 @@ def test_changing_a_value_does_not_recompile(default_dict):
     simulate(case)
     before = _simulate_jit._cached._cache_size()
     simulate(eqx.tree_at(lambda c: c.vehicle.mass, case, jnp.asarray(900.0)))
-    simulate(eqx.tree_at(lambda c: c.parachute.sections[0].length, case, jnp.asarray(25.0)))
+    simulate(
+        eqx.tree_at(lambda c: c.parachute.sections[0].length, case, jnp.asarray(25.0))
+    )
     assert _simulate_jit._cached._cache_size() == before
 
 
@@ -245,14 +313,25 @@ def test_interior_minimum_of_tension(default_dict):
     result = simulate(case)
     assert 0.1 < ref["min_tension_time"] < ref["deployment_time"] - 0.1
     np.testing.assert_allclose(result.min_tension, ref["min_tension"], rtol=1e-7)
-    np.testing.assert_allclose(result.min_tension_time, ref["min_tension_time"], rtol=1e-3)
+    np.testing.assert_allclose(
+        result.min_tension_time, ref["min_tension_time"], rtol=1e-3
+    )
     # Its derivative is the envelope-theorem one: check against finite differences.
-    grad = eqx.filter_jit(jax.grad(lambda c: simulate_case(c, save_series=False).min_tension))
+    grad = eqx.filter_jit(
+        jax.grad(lambda c: simulate_case(c, save_series=False).min_tension)
+    )
     g = grad(case)
-    for where in (lambda c: c.drogue.drag_area, lambda c: c.parachute.sections[0].friction):
+    for where in (
+        lambda c: c.drogue.drag_area,
+        lambda c: c.parachute.sections[0].friction,
+    ):
         p = float(where(case))
         step = 1e-5 * p
-        plus = simulate(eqx.tree_at(where, case, jnp.asarray(p + step)), save_series=False)
-        minus = simulate(eqx.tree_at(where, case, jnp.asarray(p - step)), save_series=False)
+        plus = simulate(
+            eqx.tree_at(where, case, jnp.asarray(p + step)), save_series=False
+        )
+        minus = simulate(
+            eqx.tree_at(where, case, jnp.asarray(p - step)), save_series=False
+        )
         fd = (float(plus.min_tension) - float(minus.min_tension)) / (2 * step)
         assert abs(float(where(g)) - fd) <= 1e-4 * abs(fd)
