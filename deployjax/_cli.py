@@ -189,6 +189,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``deployjax`` console script."""
     parser = _parser()
     args = parser.parse_args(argv)
+    from ._cache import enable_compilation_cache
+
+    enable_compilation_cache()
     try:
         return args.func(args)
     except _BadInput as error:

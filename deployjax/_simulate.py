@@ -13,6 +13,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 
 from ._case import Case
@@ -80,7 +81,7 @@ class DeploymentResult(eqx.Module):
     num_steps: IntScalar
     series: Series | None
 
-    def history(self, points_per_step: int = 1) -> dict[str, "np.ndarray"]:
+    def history(self, points_per_step: int = 1) -> dict[str, np.ndarray]:
         """The saved series as flat NumPy arrays in time order (unbatched results).
 
         Keys: ``t``, ``x``, ``rate``, ``vehicle_velocity``, ``altitude``,
@@ -89,8 +90,6 @@ class DeploymentResult(eqx.Module):
         interpolation (values and time derivatives at both ends, fourth-order
         accurate), for smooth plots; ``1`` gives the solver's own points.
         """
-        import numpy as np
-
         if self.series is None:
             raise ValueError("this result was computed with save_series=False")
         series = jax.tree.map(np.asarray, self.series)
@@ -121,8 +120,6 @@ class DeploymentResult(eqx.Module):
 def _hermite_fill(t, values, slopes, points_per_step):
     """Cubic Hermite interpolation of ``values`` (points x columns) between the
     points ``t``, ``points_per_step`` sub-points per interval (NumPy)."""
-    import numpy as np
-
     s = np.linspace(0.0, 1.0, points_per_step, endpoint=False)[None, :, None]
     h = np.diff(t)[:, None, None]
     v0, v1 = values[:-1, None, :], values[1:, None, :]

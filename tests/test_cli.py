@@ -1,0 +1,153 @@
+"""The command line: outputs, --help, and bad input (exit status 2, no traceback)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from deployjax import default_case, set_parameter, simulate
+from deployjax._cli import main
+
+SIMULATE_KEYS = {
+    "status",
+    "deployment_time",
+    "deployed_length",
+    "rate_at_end",
+    "vehicle_velocity_at_end",
+    "min_tension",
+    "min_tension_time",
+    "series",
+}
+
+
+def _run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "deployjax", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize("command", [[], ["simulate"], ["sensitivities"]])
+def test_help(command):
+    done = _run(*command, "--help")
+    assert done.returncode == 0
+    assert "usage: deployjax" in done.stdout
+    if command:
+        assert "--system" in done.stdout and "--json" in done.stdout
+
+
+def test_simulate_json(capsys):
+    assert main(["simulate", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == SIMULATE_KEYS
+    assert set(out["series"]) == {"t", "x", "rate", "vehicle_velocity", "tension"}
+    result = simulate(default_case())
+    assert out["status"] == "full_stretch"
+    assert out["deployment_time"] == pytest.approx(
+        float(result.deployment_time), rel=1e-12
+    )
+    assert out["min_tension"] == pytest.approx(float(result.min_tension), rel=1e-12)
+    series = out["series"]
+    assert len({len(v) for v in series.values()}) == 1
+    assert series["t"][0] == 0.0
+    assert series["t"][-1] == pytest.approx(out["deployment_time"], rel=1e-12)
+    assert series["x"][-1] == pytest.approx(42.0, rel=1e-9)
+    assert np.all(np.diff(series["t"]) >= 0)
+    assert min(series["tension"]) >= out["min_tension"] - 1e-9
+
+
+def test_simulate_system_override_and_case_file(tmp_path, capsys):
+    from deployjax import default_case_text
+
+    path = tmp_path / "case.toml"
+    path.write_text(default_case_text().replace("velocity = 450.0", "velocity = 300.0"))
+    assert main(["simulate", str(path), "--system", "drogue", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    expected = simulate(set_parameter(default_case("drogue"), "flight.velocity", 300.0))
+    assert out["deployment_time"] == pytest.approx(
+        float(expected.deployment_time), rel=1e-12
+    )
+
+
+def test_simulate_text_and_plot(tmp_path, capsys):
+    plot = tmp_path / "fig7.png"
+    assert main(["simulate", "--plot", str(plot)]) == 0
+    text = capsys.readouterr().out
+    assert "status:" in text and "full_stretch" in text
+    assert "lines go slack" in text  # the default mortar's tension goes negative
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plot.stat().st_size > 20_000
+
+
+def test_sensitivities_json(capsys):
+    assert main(["sensitivities", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"deployment_time", "rate_at_end", "min_tension"}
+    paths = set(out["deployment_time"])
+    assert {
+        "vehicle.mass",
+        "parachute.sections[1].length",
+        "mortar.ejection_velocity",
+    } <= paths
+    assert not any(p.startswith(("drogue.", "rocket.", "constraints.")) for p in paths)
+    # Against a central difference of the plain simulation.
+    case = default_case()
+    step = 1e-4
+    plus = simulate(set_parameter(case, "mortar.ejection_velocity", 38.0 + step))
+    minus = simulate(set_parameter(case, "mortar.ejection_velocity", 38.0 - step))
+    fd = (float(plus.deployment_time) - float(minus.deployment_time)) / (2 * step)
+    assert out["deployment_time"]["mortar.ejection_velocity"] == pytest.approx(
+        fd, rel=1e-4
+    )
+
+
+def test_sensitivities_table(capsys):
+    assert main(["sensitivities"]) == 0
+    text = capsys.readouterr().out
+    lines = [
+        line
+        for line in text.splitlines()
+        if line.startswith("mortar.ejection_velocity")
+    ]
+    assert len(lines) == 1
+
+
+BAD_CASES = {
+    "unknown key": ("mass = 800.0", "mas = 800.0", "vehicle"),
+    "negative mass": ("mass = 800.0", "mass = -800.0", "vehicle.mass"),
+    "string": ("velocity = 450.0", 'velocity = "fast"', "flight.velocity"),
+    "nan": ("drag_area = 26.6", "drag_area = nan", "vehicle.drag_area"),
+    "wake factor": ("wake_factor = 0.3", "wake_factor = 3.0", "bag.wake_factor"),
+    "missing stroke": ("stroke = 0.6", "", "stroke"),
+    "syntax": ("[bag]", "[bag", "TOML"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_CASES))
+def test_bad_case_file_exits_2(tmp_path, name):
+    from deployjax import default_case_text
+
+    old, new, expected = BAD_CASES[name]
+    text = default_case_text()
+    assert old in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(old, new, 1))
+    done = _run("simulate", str(path), "--json")
+    assert done.returncode == 2
+    assert expected in done.stderr
+    assert "Traceback" not in done.stderr
+    assert done.stdout == ""
+
+
+def test_missing_file_and_bad_options_exit_2(tmp_path):
+    done = _run("simulate", str(tmp_path / "nope.toml"))
+    assert done.returncode == 2 and "no such case file" in done.stderr
+    done = _run("simulate", "--system", "catapult")
+    assert done.returncode == 2 and "invalid choice" in done.stderr
+    done = _run("simulate", "--plot", str(tmp_path / "no" / "dir" / "f.png"))
+    assert done.returncode == 2 and "--plot" in done.stderr
+    assert "Traceback" not in done.stderr
