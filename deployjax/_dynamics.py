@@ -7,6 +7,8 @@ rocket's thrust are constant; a :class:`Segment` holds those piecewise-constant
 values so that every right-hand side the solver sees is smooth.
 """
 
+import abc
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -146,10 +148,80 @@ def deployment_forces(
     )
 
 
+def ground_test_forces(
+    time: FloatScalarLike, state: State, case: Case, segment: Segment
+) -> Forces:
+    """The vertical ground test of appendix C, eq. (C1).
+
+    The vehicle is held fixed (v_v = 0) and the bag is shot straight up against
+    gravity. Drag comes from the bag's own speed through still air and opposes it:
+    ``xddot = F_T / m_e - {g + [F_re + rho xdot^2 / 2 ((C_D A)_b + (C_D A)_r)] / m_e}``.
+    The tension at the vehicle is eq. (4) with dv_v/dt = 0 and gamma = 90 deg:
+    ``T_V = m' xdot^2 + F_re + m_u g``. The atmosphere is evaluated at
+    ``flight.altitude`` (the test site) and ``planet.gravity`` is the site's gravity.
+    """
+    x, rate, altitude = state[0], state[1], state[3]
+    system = case.system
+    bag = case.bag
+    gravity = case.planet.gravity
+
+    unfurled_mass = segment.mass_before + segment.linear_density * (x - segment.start)
+    furled_mass = case.parachute.total_mass - unfurled_mass
+    exit_mass = furled_mass + bag.mass + system.extractor_mass(time)
+    bag_dynamic_pressure = 0.5 * case.atmosphere.density_at(altitude) * rate**2
+    ambient_pressure = case.atmosphere.pressure_at(altitude)
+    resistance = unfurling_resistance(
+        rate, ambient_pressure, bag.area, segment.friction, segment.pressure_parameter
+    )
+    thrust = system.extraction_force(0.0, segment.burning)  # F_T alone (q = 0)
+    extractor_drag_area = getattr(system, "drag_area", 0.0)
+    drag = bag_dynamic_pressure * (bag.drag_area + extractor_drag_area)
+    deployment_acceleration = thrust / exit_mass - (
+        gravity + (resistance + drag) / exit_mass
+    )
+    pickup = segment.linear_density * rate**2
+    zero = jnp.zeros_like(rate)
+    return Forces(
+        unfurled_mass=unfurled_mass,
+        exit_mass=exit_mass,
+        dynamic_pressure=bag_dynamic_pressure,
+        ambient_pressure=ambient_pressure,
+        resistance=resistance,
+        deployment_acceleration=deployment_acceleration,
+        vehicle_acceleration=zero,
+        climb_rate=zero,
+        line_tension=pickup + resistance + unfurled_mass * gravity,
+    )
+
+
+class AbstractDynamics(eqx.Module):
+    """Which equations of motion a simulation integrates."""
+
+    @abc.abstractmethod
+    def forces(
+        self, time: FloatScalarLike, state: State, case: Case, segment: Segment
+    ) -> Forces:
+        """Every intermediate quantity at ``time`` and ``state``."""
+
+
+class FlightDynamics(AbstractDynamics):
+    """Deployment in flight: eqs. (1), (2) and (4) (:func:`deployment_forces`)."""
+
+    def forces(self, time, state, case, segment) -> Forces:
+        return deployment_forces(time, state, case, segment)
+
+
+class GroundTestDynamics(AbstractDynamics):
+    """The vertical ground test: eq. (C1) (:func:`ground_test_forces`)."""
+
+    def forces(self, time, state, case, segment) -> Forces:
+        return ground_test_forces(time, state, case, segment)
+
+
 def vector_field(time: FloatScalarLike, state: State, args) -> State:
-    """d(state)/dt for diffrax: ``args = (case, segment)``."""
-    case, segment = args
-    forces = deployment_forces(time, state, case, segment)
+    """d(state)/dt for diffrax: ``args = (case, segment[, dynamics])``."""
+    case, segment, dynamics = _unpack(args)
+    forces = dynamics.forces(time, state, case, segment)
     return jnp.stack(
         [
             state[1],
@@ -160,31 +232,48 @@ def vector_field(time: FloatScalarLike, state: State, args) -> State:
     )
 
 
+def _unpack(args):
+    if len(args) == 2:
+        return (*args, FlightDynamics())
+    return args
+
+
 def tension_and_rate(
-    time: FloatScalarLike, state: State, case: Case, segment: Segment
+    time: FloatScalarLike,
+    state: State,
+    case: Case,
+    segment: Segment,
+    dynamics: AbstractDynamics | None = None,
 ) -> tuple[FloatScalar, FloatScalar]:
     """T_V (eq. 4) and its time derivative dT_V/dt along the trajectory (N, N/s)."""
+    dynamics = FlightDynamics() if dynamics is None else dynamics
 
     def tension(y):
-        return deployment_forces(time, y, case, segment).line_tension
+        return dynamics.forces(time, y, case, segment).line_tension
 
-    return jax.jvp(tension, (state,), (vector_field(time, state, (case, segment)),))
+    rates = vector_field(time, state, (case, segment, dynamics))
+    return jax.jvp(tension, (state,), (rates,))
 
 
 def tension_curvature(
-    time: FloatScalarLike, state: State, case: Case, segment: Segment
+    time: FloatScalarLike,
+    state: State,
+    case: Case,
+    segment: Segment,
+    dynamics: AbstractDynamics | None = None,
 ) -> tuple[FloatScalar, FloatScalar, FloatScalar]:
     """T_V, dT_V/dt and d^2T_V/dt^2 along the trajectory (N, N/s, N/s^2)."""
+    dynamics = FlightDynamics() if dynamics is None else dynamics
 
     def rate_of_tension(t, y):
-        return tension_and_rate(t, y, case, segment)[1]
+        return tension_and_rate(t, y, case, segment, dynamics)[1]
 
     time = jnp.asarray(time, dtype=float)
-    tension, rate = tension_and_rate(time, state, case, segment)
+    tension, rate = tension_and_rate(time, state, case, segment, dynamics)
     _, curvature = jax.jvp(
         rate_of_tension,
         (time, state),
-        (jnp.ones_like(time), vector_field(time, state, (case, segment))),
+        (jnp.ones_like(time), vector_field(time, state, (case, segment, dynamics))),
     )
     return tension, rate, curvature
 

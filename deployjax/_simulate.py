@@ -18,7 +18,8 @@ import optimistix as optx
 
 from ._case import Case
 from ._dynamics import (
-    deployment_forces,
+    AbstractDynamics,
+    FlightDynamics,
     segment_at,
     tension_and_rate,
     tension_curvature,
@@ -27,6 +28,9 @@ from ._dynamics import (
 from ._status import Status
 from ._systems import Rocket
 from ._types import Array, Float, FloatScalar, IntScalar
+
+#: The default dynamics: deployment in flight, eqs. (1)-(2).
+FLIGHT = FlightDynamics()
 
 
 class Series(eqx.Module):
@@ -51,6 +55,21 @@ class Series(eqx.Module):
     tension_rate: Float[Array, "segments points"]
 
 
+class Samples(eqx.Module):
+    """The state at requested times (``simulate_case(..., sample_times=...)``).
+
+    Attributes:
+        time: the requested times (s).
+        state: ``(x, rate, vehicle_velocity, altitude)`` at each time; after the end
+            of the run, the state at the end.
+        valid: whether each time fell inside the run.
+    """
+
+    time: Float[Array, " samples"]
+    state: Float[Array, "samples 4"]
+    valid: Array
+
+
 class DeploymentResult(eqx.Module):
     """The outcome of one deployment run (or, under vmap, of a batch).
 
@@ -67,6 +86,7 @@ class DeploymentResult(eqx.Module):
         final_section: index of the section at the bag mouth at the end.
         num_steps: accepted solver steps over all segments.
         series: time histories, or None when not saved.
+        samples: the state at requested times, or None when none were requested.
     """
 
     status: Status
@@ -80,6 +100,7 @@ class DeploymentResult(eqx.Module):
     final_section: IntScalar
     num_steps: IntScalar
     series: Series | None
+    samples: "Samples | None" = None
 
     def history(self, points_per_step: int = 1) -> dict[str, np.ndarray]:
         """The saved series as flat NumPy arrays in time order (unbatched results).
@@ -182,6 +203,32 @@ def _hermite_minimum(time, value, slope, valid):
     return values[index], times[index], start, is_interval
 
 
+def _interpolate(query, times, values, slopes, valid):
+    """Cubic Hermite interpolation of ``values`` (points x 4) at the times ``query``
+    from samples at sorted ``times`` with derivatives ``slopes``; returns which query
+    times fall inside the valid points' span, and the values there (fourth-order
+    accurate in the step size). Masked arithmetic uses safe values first, so that
+    gradients stay finite."""
+    n = times.shape[0]
+    index = jnp.clip(jnp.searchsorted(times, query, side="right") - 1, 0, n - 2)
+    t0, t1 = times[index], times[index + 1]
+    pair = valid[index] & valid[index + 1]
+    last = valid[index] & ~valid[index + 1] & (query == t0)  # exactly the last point
+    span = pair & (t1 > t0) & (query >= t0) & (query <= t1)
+    step = jnp.where(span, t1 - t0, 1.0)
+    s = jnp.where(span, (query - jnp.where(span, t0, 0.0)) / step, 0.0)[:, None]
+    y0 = jnp.where(span[:, None] | last[:, None], values[index], 0.0)
+    y1 = jnp.where(span[:, None], values[index + 1], 0.0)
+    d0 = jnp.where(span[:, None], slopes[index], 0.0) * step[:, None]
+    d1 = jnp.where(span[:, None], slopes[index + 1], 0.0) * step[:, None]
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    interpolated = h00 * y0 + h10 * d0 + h01 * y1 + h11 * d1
+    return span | last, jnp.where(last[:, None], y0, interpolated)
+
+
 def _runge_kutta(state, t0, t1, args, substeps: int = 4):
     """Classical fourth-order Runge-Kutta from t0 to t1 in ``substeps`` equal steps.
 
@@ -201,7 +248,7 @@ def _runge_kutta(state, t0, t1, args, substeps: int = 4):
     return jax.lax.fori_loop(0, substeps, body, state)
 
 
-def _refine_minimum(case, segment, value, time, times, states, start, interior):
+def _refine_minimum(args, value, time, times, states, start, interior):
     """Polish an interior minimum of T_V found by :func:`_hermite_minimum`.
 
     The cubic's estimate t* of the minimum's time is kept fixed (no gradient flows
@@ -214,8 +261,8 @@ def _refine_minimum(case, segment, value, time, times, states, start, interior):
     t_star = jnp.where(interior, jax.lax.stop_gradient(time), safe_start)
     t_star = jnp.maximum(t_star, safe_start)
     y_start = jnp.where(interior, states[start], jnp.zeros_like(states[0]))
-    state = _runge_kutta(y_start, safe_start, t_star, (case, segment))
-    tension, rate, curvature = tension_curvature(t_star, state, case, segment)
+    state = _runge_kutta(y_start, safe_start, t_star, args)
+    tension, rate, curvature = tension_curvature(t_star, state, *args)
     convex = interior & (curvature > 0)
     safe_curvature = jnp.where(convex, curvature, 1.0)
     polished = tension - rate**2 / (2.0 * safe_curvature)
@@ -234,14 +281,30 @@ class _Carry(eqx.Module):
     min_tension: FloatScalar
     min_tension_time: FloatScalar
     num_steps: IntScalar
+    samples: Float[Array, "samples 4"]
+    sampled: Array
 
 
 def _status_value(item) -> IntScalar:
     return jnp.asarray(item._value)
 
 
-def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
+def simulate_case(
+    case: Case,
+    *,
+    save_series: bool = True,
+    dynamics: AbstractDynamics = FLIGHT,
+    sample_times: Float[Array, " samples"] | None = None,
+) -> DeploymentResult:
     """Simulate the deployment of ``case`` with its ``deployment.system``.
+
+    Args:
+        case: the case.
+        save_series: keep the time histories at every solver step (``series``).
+        dynamics: :class:`FlightDynamics` (eqs. 1-2, the default) or
+            :class:`GroundTestDynamics` (the vertical ground test, eq. C1).
+        sample_times: optional increasing times (s) at which to report the state
+            (``result.samples``), from the solver's dense interpolation.
 
     Not jitted: :func:`simulate` is the jitted entry point. Differentiable with
     respect to every array leaf of ``case`` (reverse mode), vmappable over stacked
@@ -265,20 +328,22 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
     )
     burning0 = jnp.asarray(is_rocket) & (burnout_time > 0)
     segment0 = segment_at(case, 0, burning0)
-    forces0 = deployment_forces(0.0, state0, case, segment0)
+    forces0 = dynamics.forces(0.0, state0, case, segment0)
+    n_samples = 0 if sample_times is None else sample_times.shape[0]
+    if sample_times is not None:
+        sample_times = jnp.asarray(sample_times, dtype=float)
     # A pack at rest that the forces cannot start moving has stalled at t = 0.
     stalled0 = (state0[1] <= 0) & (forces0.deployment_acceleration <= 0)
 
     def boundary(t, y, args, **kwargs):
-        _, segment = args
+        segment = args[1]
         return segment.end - y[0]
 
     def stall(t, y, args, **kwargs):
         return y[1]
 
     def save(t, y, args):
-        case_, segment = args
-        tension, tension_rate = tension_and_rate(t, y, case_, segment)
+        tension, tension_rate = tension_and_rate(t, y, *args)
         return y, tension, tension_rate, vector_field(t, y, args)
 
     event = diffrax.Event(
@@ -290,7 +355,7 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
         subs=[
             diffrax.SubSaveAt(t0=True, steps=True, fn=save),
             diffrax.SubSaveAt(t1=True, fn=save),
-        ]
+        ],
     )
     controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
     solver = diffrax.Tsit5()
@@ -310,7 +375,7 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
             t1=t1,
             dt0=None,
             y0=carry.state,
-            args=(case, segment),
+            args=(case, segment, dynamics),
             saveat=saveat,
             stepsize_controller=controller,
             event=event,
@@ -353,8 +418,24 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
             times, tensions, slopes, valid
         )
         seg_min, seg_min_time = _refine_minimum(
-            case, segment, seg_min, seg_min_time, times, states, start, interior
+            (case, segment, dynamics),
+            seg_min,
+            seg_min_time,
+            times,
+            states,
+            start,
+            interior,
         )
+        if sample_times is None:
+            samples, sampled = carry.samples, carry.sampled
+        else:
+            # States at the requested times inside this segment: cubic Hermite
+            # interpolation between the saved steps (states and their derivatives).
+            inside, evaluated = _interpolate(
+                sample_times, times, states, derivatives, valid
+            )
+            samples = jnp.where(inside[:, None], evaluated, carry.samples)
+            sampled = carry.sampled | inside
         better = seg_min < carry.min_tension
 
         status = carry.status
@@ -373,6 +454,8 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
             min_tension_time=jnp.where(better, seg_min_time, carry.min_tension_time),
             num_steps=carry.num_steps
             + jnp.where(active, solution.stats["num_accepted_steps"], 0),
+            samples=samples,
+            sampled=sampled,
         )
         series = Series(
             time=jnp.where(valid, times, jnp.inf),
@@ -396,6 +479,8 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
         min_tension=forces0.line_tension,
         min_tension_time=jnp.zeros_like(time_limit),
         num_steps=jnp.asarray(0),
+        samples=jnp.broadcast_to(state0, (n_samples, 4)),
+        sampled=jnp.zeros((n_samples,), dtype=bool),
     )
     final, series = jax.lax.scan(run_segment, carry0, xs=None, length=n_segments)
     status = Status.where(True, Status.full_stretch, Status.full_stretch)
@@ -412,6 +497,13 @@ def simulate_case(case: Case, *, save_series: bool = True) -> DeploymentResult:
         final_section=final.section,
         num_steps=final.num_steps,
         series=series,
+        samples=None
+        if sample_times is None
+        else Samples(
+            time=sample_times,
+            state=jnp.where(final.sampled[:, None], final.samples, final.state),
+            valid=final.sampled,
+        ),
     )
 
 
@@ -428,7 +520,13 @@ def canonical_case(case: Case) -> Case:
     return jax.tree.map(lambda leaf: jnp.asarray(leaf, dtype=float), case)
 
 
-def simulate(case: Case, *, save_series: bool = True) -> DeploymentResult:
+def simulate(
+    case: Case,
+    *,
+    save_series: bool = True,
+    dynamics: AbstractDynamics = FLIGHT,
+    sample_times: Float[Array, " samples"] | None = None,
+) -> DeploymentResult:
     """Simulate the deployment of ``case`` (jitted :func:`simulate_case`).
 
     Compiled once per case structure (number of sections, system, atmosphere model,
@@ -436,4 +534,11 @@ def simulate(case: Case, *, save_series: bool = True) -> DeploymentResult:
     ``jax.grad`` call :func:`simulate_case` (or this function) inside your own
     transformation.
     """
-    return _simulate_jit(canonical_case(case), save_series=save_series)
+    if sample_times is not None:
+        sample_times = jnp.asarray(sample_times, dtype=float)
+    return _simulate_jit(
+        canonical_case(case),
+        save_series=save_series,
+        dynamics=dynamics,
+        sample_times=sample_times,
+    )
