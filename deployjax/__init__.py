@@ -24,12 +24,25 @@ from ._casefile import load_case as load_case
 from ._casefile import loads_case as loads_case
 from ._casefile import save_case as save_case
 from ._constants import STANDARD_GRAVITY as STANDARD_GRAVITY
+from ._dynamics import AbstractDynamics as AbstractDynamics
+from ._dynamics import FlightDynamics as FlightDynamics
 from ._dynamics import Forces as Forces
+from ._dynamics import GroundTestDynamics as GroundTestDynamics
 from ._dynamics import Segment as Segment
 from ._dynamics import deployment_forces as deployment_forces
+from ._dynamics import ground_test_forces as ground_test_forces
 from ._dynamics import segment_at as segment_at
 from ._dynamics import tension_profile as tension_profile
 from ._dynamics import unfurled_mass_to as unfurled_mass_to
+from ._groundtest import FitResult as FitResult
+from ._groundtest import FittedSection as FittedSection
+from ._groundtest import TwoPointRoot as TwoPointRoot
+from ._groundtest import TwoPointSolution as TwoPointSolution
+from ._groundtest import fit_resistance as fit_resistance
+from ._groundtest import local_derivatives as local_derivatives
+from ._groundtest import resistance_from_motion as resistance_from_motion
+from ._groundtest import simulate_ground_test as simulate_ground_test
+from ._groundtest import two_point_solution as two_point_solution
 from ._parachute import Bag as Bag
 from ._parachute import Parachute as Parachute
 from ._parachute import Section as Section
@@ -40,9 +53,19 @@ from ._paths import parameter_paths as parameter_paths
 from ._paths import set_parameter as set_parameter
 from ._paths import set_parameters as set_parameters
 from ._plot import plot_deployment as plot_deployment
+from ._relations import EjectionBalance as EjectionBalance
+from ._relations import drogue_weight as drogue_weight
+from ._relations import flight_ejection_balance as flight_ejection_balance
+from ._relations import flight_ejection_feasible as flight_ejection_feasible
+from ._relations import flight_ejection_velocity as flight_ejection_velocity
+from ._relations import mortar_reaction_load as mortar_reaction_load
+from ._relations import rocket_weight as rocket_weight
 from ._resistance import unfurling_resistance as unfurling_resistance
 from ._sensitivity import sensitivities as sensitivities
+from ._simulate import FORWARD_MODE as FORWARD_MODE
+from ._simulate import REVERSE_MODE as REVERSE_MODE
 from ._simulate import DeploymentResult as DeploymentResult
+from ._simulate import Samples as Samples
 from ._simulate import Series as Series
 from ._simulate import simulate as simulate
 from ._simulate import simulate_case as simulate_case
@@ -55,5 +78,11 @@ from ._systems import Rocket as Rocket
 from ._vehicle import Flight as Flight
 from ._vehicle import Planet as Planet
 from ._vehicle import Vehicle as Vehicle
+from ._weights import MortarWeightModel as MortarWeightModel
+from ._weights import mortar_weight as mortar_weight
+from ._weights import mortar_weight_extrapolating as mortar_weight_extrapolating
+from ._weights import reaction_load as reaction_load
+from ._weights import system_weight as system_weight
+from ._weights import system_weight_extrapolating as system_weight_extrapolating
 
 __version__ = "0.1.0"

@@ -16,6 +16,7 @@ from ._parachute import Bag, Parachute
 from ._systems import SYSTEMS, AbstractExtractionSystem, Drogue, Mortar, Rocket
 from ._types import FloatScalar
 from ._vehicle import Flight, Planet, Vehicle
+from ._weights import MortarWeightModel
 
 
 class Deployment(eqx.Module):
@@ -71,6 +72,9 @@ class Case(eqx.Module):
 
     ``mortar``, ``drogue`` and ``rocket`` are ``None`` when the case file has no
     table for them; the system named by ``deployment.system`` must be present.
+    ``mortar_weight`` is ``None`` (the calibrated mortar weight model of
+    :class:`~deployjax._weights.MortarWeightModel`) unless the case file has a
+    ``[mortar_weight]`` table; only the weight estimates read it, not the simulation.
     """
 
     name: str = eqx.field(static=True)
@@ -84,6 +88,7 @@ class Case(eqx.Module):
     mortar: Mortar | None = None
     drogue: Drogue | None = None
     rocket: Rocket | None = None
+    mortar_weight: MortarWeightModel | None = None
     constraints: Constraints = Constraints()
     simulation: Simulation = Simulation()
 

@@ -33,6 +33,7 @@ from ._case import Case, Constraints, Deployment, Simulation
 from ._parachute import Bag, Parachute, Section
 from ._systems import SYSTEMS, Drogue, Mortar, Rocket
 from ._vehicle import Flight, Planet, Vehicle
+from ._weights import MortarWeightModel
 
 __all__ = [
     "DEFAULT_CASE_FILE",
@@ -145,6 +146,8 @@ class Table:
     module: type[eqx.Module]
     keys: dict[str, Key]
     required: bool = True
+    #: An absent table is ``None`` in the case (not its module's defaults).
+    absent_is_none: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,6 +200,7 @@ TABLES: dict[str, Table] = {
             "wake_factor": number(WAKE_FACTOR),
             "mass": number(POSITIVE),
             "initial_rate": number(NON_NEGATIVE),
+            "stroke": number(POSITIVE, required=False),
         },
         False,
     ),
@@ -212,6 +216,15 @@ TABLES: dict[str, Table] = {
             "initial_rate": number(NON_NEGATIVE),
         },
         False,
+    ),
+    "mortar_weight": Table(
+        MortarWeightModel,
+        {
+            "intercept": number(required=False),
+            "slope": number(NON_NEGATIVE, required=False),
+        },
+        False,
+        absent_is_none=True,
     ),
     "constraints": Table(
         Constraints,
@@ -266,6 +279,7 @@ TOP_LEVEL_KEYS: tuple[str, ...] = (
     "mortar",
     "drogue",
     "rocket",
+    "mortar_weight",
     "constraints",
     "simulation",
 )
@@ -496,8 +510,10 @@ def _build_case(data: Any, system: str | None, source: str) -> Case:
 
     selected = None
     for key, table in TABLES.items():
-        if key not in data and key in SYSTEMS:
-            continue  # an absent system table is None (unless it is selected)
+        if key not in data and (key in SYSTEMS or table.absent_is_none):
+            # An absent system table (unless it is selected) or [mortar_weight] is
+            # None.
+            continue
         # An absent optional table is an empty one: its module's defaults.
         checked = _check_table(key, data.get(key, {}), table.keys)
         if key == "deployment":

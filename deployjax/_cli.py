@@ -14,15 +14,34 @@ class _BadInput(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
-def _load(args):
+def _load(args, builtin: str | None = None):
     from ._casefile import CaseError, default_case, load_case
 
+    system = getattr(args, "system", None)
     try:
+        if args.case is None and builtin is None:
+            return default_case(system=system)
         if args.case is None:
-            return default_case(system=args.system)
-        return load_case(args.case, system=args.system)
+            from importlib import resources
+
+            with resources.as_file(
+                resources.files("deployjax") / "cases" / builtin
+            ) as path:
+                return load_case(path, system=system)
+        return load_case(args.case, system=system)
     except CaseError as error:
         raise _BadInput(str(error)) from None
+
+
+def _load_ground_test(args):
+    from ._groundtest import check_ground_test_case
+
+    case = _load(args, builtin="ground_test.toml")
+    try:
+        check_ground_test_case(case)
+    except ValueError as error:
+        raise _BadInput(str(error)) from None
+    return case
 
 
 def _check_writable(path: str | None, option: str) -> None:
@@ -126,6 +145,185 @@ def _cmd_sensitivities(args) -> int:
     return 0
 
 
+#: flight-velocity's options: (option, attribute, what it is, unit, zero allowed).
+_FLIGHT_VELOCITY_OPTIONS = (
+    (
+        "--ground-pack-weight",
+        "ground_pack_weight",
+        "pack weight in the ground test (W_p)_G",
+        "N",
+        False,
+    ),
+    (
+        "--flight-pack-weight",
+        "flight_pack_weight",
+        "pack weight in flight (W_p)_F",
+        "N",
+        False,
+    ),
+    (
+        "--vehicle-weight",
+        "vehicle_weight",
+        "vehicle weight W_v, without the pack",
+        "N",
+        False,
+    ),
+    (
+        "--ground-velocity",
+        "ground_velocity",
+        "ejection velocity measured in the ground test (Delta v)_G",
+        "m/s",
+        False,
+    ),
+    (
+        "--ground-pressure",
+        "ground_pressure",
+        "ambient pressure of the ground test (p_inf)_G",
+        "Pa",
+        True,
+    ),
+    (
+        "--flight-pressure",
+        "flight_pressure",
+        "ambient pressure in flight (p_inf)_F",
+        "Pa",
+        True,
+    ),
+    ("--bore-area", "bore_area", "mortar cross-section A_M", "m^2", False),
+    ("--stroke", "stroke", "mortar stroke L", "m", False),
+)
+
+#: Exit status of flight-velocity when the mortar cannot eject the pack in flight.
+_EXIT_INFEASIBLE = 1
+
+
+def _option_number(option: str, text: str, allow_zero: bool) -> float:
+    """``text`` as a finite number, > 0 (or >= 0 with ``allow_zero``), else
+    :class:`_BadInput` naming ``option``."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise _BadInput(f"{option}: expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise _BadInput(f"{option}: must be finite, got {text!r}")
+    if allow_zero and value < 0.0:
+        raise _BadInput(f"{option}: must be >= 0, got {text!r}")
+    if not allow_zero and value <= 0.0:
+        raise _BadInput(f"{option}: must be > 0, got {text!r}")
+    return value
+
+
+def _cmd_flight_velocity(args) -> int:
+    values = {
+        attribute: _option_number(option, getattr(args, attribute), allow_zero)
+        for option, attribute, _, _, allow_zero in _FLIGHT_VELOCITY_OPTIONS
+    }
+    from ._relations import flight_ejection_feasible, flight_ejection_velocity
+
+    if not bool(flight_ejection_feasible(**values)):
+        print(
+            f"deployjax {args.command}: infeasible: the mortar cannot eject the pack "
+            "in flight (eq. 10: (Delta v)_G^2 + 2 [(p_inf)_G - (p_inf)_F] A_M L / "
+            "(m_p)_G <= 0; the flight pressure exceeds the ground-test pressure by "
+            "more than the ground-test energy per tube volume)",
+            file=sys.stderr,
+        )
+        return _EXIT_INFEASIBLE
+    velocity = float(flight_ejection_velocity(**values))
+    if args.json:
+        print(json.dumps({"flight_ejection_velocity": velocity}, allow_nan=False))
+    else:
+        print(f"flight ejection velocity: {velocity:.6g} m/s (eq. 10)")
+    return 0
+
+
+def _cmd_ground_test(args) -> int:
+    _check_writable(args.plot, "--plot")
+    _check_writable(args.csv, "--csv")
+    if not args.sample_rate > 0:
+        raise _BadInput(f"--sample-rate: must be > 0, got {args.sample_rate!r}")
+    case = _load_ground_test(args)
+    import numpy as np
+
+    from ._groundtest import simulate_ground_test
+    from ._measurements import write_measurements
+
+    result = simulate_ground_test(case)
+    out = _result_json(result)
+    if args.csv:
+        end = float(result.deployment_time)
+        times = np.arange(0.0, end, 1.0 / args.sample_rate)
+        sampled = simulate_ground_test(case, sample_times=times).samples.state
+        write_measurements(args.csv, times, sampled[:, 0], sampled[:, 1])
+    if args.plot:
+        from ._plot import plot_deployment
+
+        plot_deployment(
+            result,
+            case,
+            args.plot,
+            title=f"{case.name} - vertical ground test (eq. C1)",
+        )
+    if args.json:
+        print(json.dumps(out, allow_nan=False))
+        return 0
+    print(f"case:                 {case.name}")
+    print(f"ground test with:     {case.deployment.system}")
+    print(f"status:               {out['status']}")
+    print(f"deployment time:      {out['deployment_time']:.6f} s")
+    print(f"deployed length:      {out['deployed_length']:.4f} m")
+    print(f"rate at end:          {out['rate_at_end']:.4f} m/s")
+    print(
+        f"minimum line tension: {out['min_tension']:.3f} N at t = "
+        f"{out['min_tension_time']:.6f} s"
+    )
+    for option, path in (("csv", args.csv), ("plot", args.plot)):
+        if path:
+            print(f"{option} written to {path}")
+    return 0
+
+
+def _cmd_fit(args) -> int:
+    _check_writable(args.plot, "--plot")
+    case = _load_ground_test(args)
+    from ._measurements import MeasurementError, read_measurements
+
+    try:
+        data = read_measurements(args.measurements)
+    except MeasurementError as error:
+        raise _BadInput(str(error)) from None
+    from ._groundtest import fit_resistance
+
+    fit = fit_resistance(case, data["t"], data["x"], data.get("rate"))
+    if args.plot:
+        from ._plot import plot_fit
+
+        plot_fit(fit, data["t"], data["x"], args.plot, rate=data.get("rate"))
+    if args.json:
+        print(json.dumps(fit.to_json(), allow_nan=False))
+        return 0
+    print(
+        f"case: {case.name}   measurements: {args.measurements} ({fit.points} points)"
+    )
+    print("unfurling resistance, eq. (8), fitted by least squares (1-sigma errors):")
+    width = max(len(s.name) for s in fit.sections)
+    for s in fit.sections:
+        print(
+            f"  {s.name:<{width}}  F_fr = {s.friction:11.5g} +- {s.friction_std:.3g} N"
+            f"   K = {s.pressure_parameter:11.5g} +- {s.pressure_parameter_std:.3g} s/m"
+        )
+    print(f"position residual RMS: {fit.residual_rms:.4g} m")
+    if fit.rate_residual_rms is not None:
+        print(f"rate residual RMS:     {fit.rate_residual_rms:.4g} m/s")
+    if not fit.converged:
+        print(f"warning: the fit did not converge in {fit.iterations} iterations")
+    if args.plot:
+        print(f"plot written to {args.plot}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -182,6 +380,89 @@ def _parser() -> argparse.ArgumentParser:
     )
     add_case_arguments(sens)
     sens.set_defaults(func=_cmd_sensitivities)
+
+    flight = commands.add_parser(
+        "flight-velocity",
+        help="flight ejection velocity of a mortar from a ground test (eq. 10)",
+        description=(
+            "The ejection velocity (Delta v)_F a mortar gives in flight, relative to "
+            "the vehicle, predicted from a vertical ground test by eq. (10) (= D6) of "
+            "TN D-5619. Weights are Earth weights (mass = weight / 9.80665 m/s^2)."
+        ),
+        epilog=(
+            "Exit status: 0 on success; 2 for a bad option value (one line on "
+            "stderr naming the option); 1 when the mortar cannot eject the pack in "
+            "flight (the braces of eq. 10 are <= 0: the flight ambient pressure is "
+            "too high), with a one-line message on stderr and nothing on stdout."
+        ),
+    )
+    for option, _, what, unit, allow_zero in _FLIGHT_VELOCITY_OPTIONS:
+        flight.add_argument(
+            option,
+            required=True,
+            metavar=unit.upper().replace("^", ""),
+            help=f"{what} ({unit}; finite, {'>= 0' if allow_zero else '> 0'})",
+        )
+    flight.add_argument("--json", action="store_true", help="print JSON on stdout")
+    flight.set_defaults(func=_cmd_flight_velocity)
+
+    ground = commands.add_parser(
+        "ground-test",
+        help="simulate the vertical ground test of appendix C (eq. C1)",
+        description=(
+            "Simulate the report's vertical ground test (appendix C, eq. C1): the "
+            "vehicle held fixed, the pack shot straight up by the case's mortar or "
+            "rocket against gravity, bag and rocket drag from the bag's own speed. "
+            "The case's atmosphere and gravity are the test site's. Without CASE, "
+            "the built-in ground-test case."
+        ),
+    )
+    ground.add_argument(
+        "case",
+        nargs="?",
+        metavar="CASE",
+        help="TOML case file (default: the built-in ground-test case)",
+    )
+    ground.add_argument("--json", action="store_true", help="print JSON on stdout")
+    ground.add_argument(
+        "--plot", metavar="FILE", help="write distance, rate and tension vs time"
+    )
+    ground.add_argument(
+        "--csv",
+        metavar="FILE",
+        help="write the motion as CSV (header t,x,rate), the format `fit` reads",
+    )
+    ground.add_argument(
+        "--sample-rate",
+        type=float,
+        default=1000.0,
+        metavar="HZ",
+        help="sampling rate of the --csv file (default 1000 Hz)",
+    )
+    ground.set_defaults(func=_cmd_ground_test)
+
+    fit = commands.add_parser(
+        "fit",
+        help="fit the unfurling resistance F_fr, K to a measured ground test",
+        description=(
+            "Least-squares fit of the bag friction F_fr and pressure parameter K "
+            "(eq. 8) of every section the data cover, to a measured vertical ground "
+            "test, by differentiating the ground-test simulation; standard errors "
+            "from the Jacobian. The case describes the test; its section values are "
+            "the starting guesses."
+        ),
+    )
+    fit.add_argument("case", metavar="CASE", help="TOML case file describing the test")
+    fit.add_argument(
+        "measurements",
+        metavar="MEASUREMENTS.csv",
+        help="CSV with a header and columns t (s), x (m) and optionally rate (m/s)",
+    )
+    fit.add_argument("--json", action="store_true", help="print JSON on stdout")
+    fit.add_argument(
+        "--plot", metavar="FILE", help="write measured vs fitted motion and residuals"
+    )
+    fit.set_defaults(func=_cmd_fit)
     return parser
 
 

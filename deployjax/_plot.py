@@ -101,3 +101,52 @@ def plot_deployment(
         fig.savefig(path, dpi=130)
         plt.close(fig)
     return fig
+
+
+def plot_fit(fit, time, x, path: str | Path | None = None, *, rate=None):
+    """The measured ground-test motion against the fitted model, and the residuals.
+
+    ``fit`` is a :class:`~deployjax.FitResult`; ``time``, ``x`` (and ``rate``) the
+    measurements. Saves to ``path`` when given; returns the figure.
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ._groundtest import simulate_ground_test
+
+    model = simulate_ground_test(fit.case).history(points_per_step=8)
+    panels = 3 if rate is not None else 2
+    fig, axes = plt.subplots(
+        panels, 1, sharex=True, figsize=(7.5, 2.6 * panels + 0.6), layout="constrained"
+    )
+    axes[0].plot(time, x, ".", ms=2, color="0.55", label="measured")
+    axes[0].plot(model["t"], model["x"], color="tab:blue", lw=1.5, label="fitted model")
+    axes[0].set_ylabel("Deployed distance x (m)")
+    axes[0].legend(loc="best", fontsize=9)
+    lines = [
+        f"{s.name}: F_fr = {s.friction:.4g} ± {s.friction_std:.2g} N, "
+        f"K = {s.pressure_parameter:.4g} ± {s.pressure_parameter_std:.2g} s/m"
+        for s in fit.sections
+    ]
+    axes[0].set_title("\n".join(lines), fontsize=8.5)
+    if rate is not None:
+        axes[1].plot(time, rate, ".", ms=2, color="0.55", label="measured")
+        axes[1].plot(model["t"], model["rate"], color="tab:blue", lw=1.5)
+        axes[1].set_ylabel("Deployment rate (m/s)")
+    residual_axis = axes[-1]
+    residual_axis.plot(fit.time, 100.0 * fit.residuals, ".", ms=2, color="tab:red")
+    residual_axis.axhline(0.0, color="k", lw=0.8)
+    residual_axis.set_ylabel("Residual x_model - x (cm)")
+    residual_axis.set_xlabel("Time t (s)")
+    residual_axis.set_title(
+        f"RMS {100 * fit.residual_rms:.3g} cm over {fit.points} points", fontsize=9
+    )
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if path is not None:
+        fig.savefig(path, dpi=130)
+        plt.close(fig)
+    return fig

@@ -31,6 +31,10 @@ from ._types import Array, Float, FloatScalar, IntScalar
 
 #: The default dynamics: deployment in flight, eqs. (1)-(2).
 FLIGHT = FlightDynamics()
+#: The default adjoint: reverse-mode differentiation (``jax.grad``).
+REVERSE_MODE = diffrax.RecursiveCheckpointAdjoint()
+#: Forward-mode differentiation (``jax.jvp``, ``jax.jacfwd``, Gauss-Newton fits).
+FORWARD_MODE = diffrax.ForwardMode()
 
 
 class Series(eqx.Module):
@@ -295,6 +299,7 @@ def simulate_case(
     save_series: bool = True,
     dynamics: AbstractDynamics = FLIGHT,
     sample_times: Float[Array, " samples"] | None = None,
+    adjoint: diffrax.AbstractAdjoint = REVERSE_MODE,
 ) -> DeploymentResult:
     """Simulate the deployment of ``case`` with its ``deployment.system``.
 
@@ -304,7 +309,11 @@ def simulate_case(
         dynamics: :class:`FlightDynamics` (eqs. 1-2, the default) or
             :class:`GroundTestDynamics` (the vertical ground test, eq. C1).
         sample_times: optional increasing times (s) at which to report the state
-            (``result.samples``), from the solver's dense interpolation.
+            (``result.samples``), interpolated between solver steps (cubic Hermite).
+        adjoint: how diffrax differentiates the solve. The default supports reverse
+            mode (``jax.grad``); ``diffrax.ForwardMode()`` supports forward mode
+            (``jax.jvp``, ``jax.jacfwd``), which least-squares fits and root finding
+            through the simulation need.
 
     Not jitted: :func:`simulate` is the jitted entry point. Differentiable with
     respect to every array leaf of ``case`` (reverse mode), vmappable over stacked
@@ -380,6 +389,7 @@ def simulate_case(
             stepsize_controller=controller,
             event=event,
             max_steps=settings.max_steps,
+            adjoint=adjoint,
             throw=False,
         )
         steps, final = solution.ys
@@ -526,6 +536,7 @@ def simulate(
     save_series: bool = True,
     dynamics: AbstractDynamics = FLIGHT,
     sample_times: Float[Array, " samples"] | None = None,
+    adjoint: diffrax.AbstractAdjoint = REVERSE_MODE,
 ) -> DeploymentResult:
     """Simulate the deployment of ``case`` (jitted :func:`simulate_case`).
 
@@ -541,4 +552,5 @@ def simulate(
         save_series=save_series,
         dynamics=dynamics,
         sample_times=sample_times,
+        adjoint=adjoint,
     )

@@ -65,6 +65,15 @@ class Mortar(AbstractExtractionSystem):
         return jnp.zeros_like(self.ejection_velocity)
 
 
+#: Stroke of the mortar that ejects the drogue (m) when ``[drogue] stroke`` is left
+#: out of the case file.
+DEFAULT_DROGUE_STROKE = 0.3
+
+
+def _optional_leaf(value: FloatScalarLike | None) -> FloatScalar | None:
+    return None if value is None else as_leaf(value)
+
+
 class Drogue(AbstractExtractionSystem):
     """Extraction by a drogue parachute in the vehicle wake.
 
@@ -75,6 +84,10 @@ class Drogue(AbstractExtractionSystem):
         mass: drogue mass m_d (kg).
         initial_rate: deployment rate at t = 0 (m/s), given by the drogue's own
             ejection.
+        stroke: stroke of the drogue's mortar L (m), for its reaction load, eq. (9).
+            Optional: ``None`` (the key left out of the case file) means
+            :data:`DEFAULT_DROGUE_STROKE`, 0.3 m, and adds no parameter to the case;
+            see :attr:`effective_stroke`. The simulation does not read it.
     """
 
     kind: ClassVar[str] = "drogue"
@@ -82,6 +95,14 @@ class Drogue(AbstractExtractionSystem):
     wake_factor: FloatScalar = eqx.field(converter=as_leaf)
     mass: FloatScalar = eqx.field(converter=as_leaf)
     initial_rate: FloatScalar = eqx.field(converter=as_leaf)
+    stroke: FloatScalar | None = eqx.field(converter=_optional_leaf, default=None)
+
+    @property
+    def effective_stroke(self) -> FloatScalar:
+        """``stroke``, or :data:`DEFAULT_DROGUE_STROKE` when it is ``None`` (m)."""
+        if self.stroke is None:
+            return jnp.asarray(DEFAULT_DROGUE_STROKE, dtype=float)
+        return self.stroke
 
     def extractor_mass(self, time: FloatScalarLike) -> FloatScalar:
         return self.mass
