@@ -56,14 +56,16 @@ class Simulation(eqx.Module):
     Attributes:
         time_limit: a run that has reached neither full stretch nor stall by then ends
             with status ``time_limit`` (s).
-        rtol, atol: tolerances of the adaptive step-size controller.
+        rtol, atol: tolerances of the adaptive step-size controller (array leaves:
+            changing them does not recompile; derivatives with respect to them are
+            not reported).
         max_steps: most solver steps per integration segment (static: changing it
             recompiles). A run that needs more ends with status ``solver_failure``.
     """
 
     time_limit: FloatScalar = eqx.field(converter=as_leaf, default=20.0)
-    rtol: float = eqx.field(static=True, default=1e-8)
-    atol: float = eqx.field(static=True, default=1e-8)
+    rtol: FloatScalar = eqx.field(converter=as_leaf, default=1e-8)
+    atol: FloatScalar = eqx.field(converter=as_leaf, default=1e-8)
     max_steps: int = eqx.field(static=True, default=1024)
 
 

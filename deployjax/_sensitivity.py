@@ -7,6 +7,9 @@ from ._case import Case
 from ._paths import gradient_by_path
 from ._simulate import canonical_case, simulate_case
 
+#: Parameters whose derivatives are not reported: requirements, solver settings and
+#: the weight model, which the simulation does not read.
+_NOT_REPORTED = ("constraints.", "simulation.rtol", "simulation.atol", "mortar_weight.")
 #: The results whose sensitivities are reported, in order.
 SENSITIVITY_OUTPUTS: tuple[str, ...] = ("deployment_time", "rate_at_end", "min_tension")
 #: Every differentiable scalar result :func:`result_jacobian` returns.
@@ -49,7 +52,7 @@ def sensitivities(case: Case) -> dict[str, dict[str, float]]:
         name: {
             path: value
             for path, value in gradient_by_path(jacobian[name], case).items()
-            if not path.startswith("constraints.")
+            if not path.startswith(_NOT_REPORTED)
         }
         for name in SENSITIVITY_OUTPUTS
     }

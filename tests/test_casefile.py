@@ -307,7 +307,7 @@ def test_simulation_optional_keys():
         )
     )
     assert float(case.simulation.time_limit) == 5.0
-    assert isinstance(case.simulation.rtol, float) and case.simulation.rtol == 1e-6
+    assert float(case.simulation.rtol) == 1e-6
     assert case.simulation.atol == 1e-9
     assert (
         isinstance(case.simulation.max_steps, int) and case.simulation.max_steps == 10

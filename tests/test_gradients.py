@@ -49,7 +49,8 @@ _jacobian = result_jacobian
 
 
 def _tight(default_dict, system):
-    default_dict["simulation"].update(rtol=1e-11, atol=1e-11, max_steps=4096)
+    # Tolerances are array leaves: tightening them reuses the compiled Jacobian.
+    default_dict["simulation"].update(rtol=1e-11, atol=1e-11)
     default_dict["mortar"]["ejection_velocity"] = 45.0  # tension stays positive
     return canonical_case(case_from_dict(default_dict, system=system))
 

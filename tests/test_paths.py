@@ -69,6 +69,8 @@ COMMON_TAIL = [
     "constraints.max_deployment_time",
     "constraints.max_reaction_load",
     "simulation.time_limit",
+    "simulation.rtol",
+    "simulation.atol",
 ]
 
 
@@ -237,7 +239,10 @@ def test_set_parameter_traced(case):
         ("parachute.section[1].mass", ["unknown", "parachute.sections[1].mass"]),
         ("vehicle", ["vehicle: is a table", "vehicle.mass", "vehicle.drag_area"]),
         ("parachute.sections[0]", ["is a table", "parachute.sections[0].length"]),
-        ("simulation.rtol", ["simulation.rtol", "not a numeric parameter", "static"]),
+        (
+            "simulation.max_steps",
+            ["simulation.max_steps", "not a numeric parameter", "static"],
+        ),
         ("simulation.max_steps", ["not a numeric parameter"]),
         ("parachute.sections[0].name", ["not a numeric parameter", "suspension lines"]),
         ("deployment.system", ["not a numeric parameter"]),

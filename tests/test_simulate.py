@@ -13,7 +13,9 @@ from reference import reference_simulate
 import deployjax
 from deployjax._casefile import case_from_dict
 from deployjax._dynamics import segment_at, tension_profile, unfurled_mass_to
-from deployjax._simulate import simulate, simulate_case
+from deployjax._paths import get_parameter, set_parameter
+from deployjax._sensitivity import result_jacobian, result_values
+from deployjax._simulate import canonical_case, simulate, simulate_case
 from deployjax._status import Status, status_name
 
 SYSTEMS = ("mortar", "drogue", "rocket")
@@ -304,34 +306,26 @@ def test_changing_a_value_does_not_recompile(default_dict):
 
 
 def test_interior_minimum_of_tension(default_dict):
-    # Canopy only, drogue: T_V first falls then rises, so its minimum is inside the
-    # run, where the Hermite refinement (not a step point) must find it.
+    # A short, high-friction riser, then the canopy, drogue: T_V falls then rises
+    # again while the canopy unfurls, so its minimum is inside a segment, where the
+    # Hermite refinement (not a step point) must find it.
     d = default_dict
-    d["parachute"]["sections"] = d["parachute"]["sections"][1:]
+    d["parachute"]["sections"][0].update(length=4.0, mass=0.6, friction=150.0)
     ref = reference_simulate(d, "drogue")
-    case = case_from_dict(d, system="drogue")
+    case = canonical_case(case_from_dict(d, system="drogue"))
     result = simulate(case)
-    assert 0.1 < ref["min_tension_time"] < ref["deployment_time"] - 0.1
+    boundary_time = ref["segments"][1][0]
+    assert boundary_time + 0.1 < ref["min_tension_time"] < ref["deployment_time"] - 0.1
     np.testing.assert_allclose(result.min_tension, ref["min_tension"], rtol=1e-7)
     np.testing.assert_allclose(
         result.min_tension_time, ref["min_tension_time"], rtol=1e-3
     )
     # Its derivative is the envelope-theorem one: check against finite differences.
-    grad = eqx.filter_jit(
-        jax.grad(lambda c: simulate_case(c, save_series=False).min_tension)
-    )
-    g = grad(case)
-    for where in (
-        lambda c: c.drogue.drag_area,
-        lambda c: c.parachute.sections[0].friction,
-    ):
-        p = float(where(case))
+    jacobian = result_jacobian(case)["min_tension"]
+    for path in ("drogue.drag_area", "parachute.sections[1].friction", "vehicle.mass"):
+        p = float(get_parameter(case, path))
         step = 1e-5 * p
-        plus = simulate(
-            eqx.tree_at(where, case, jnp.asarray(p + step)), save_series=False
-        )
-        minus = simulate(
-            eqx.tree_at(where, case, jnp.asarray(p - step)), save_series=False
-        )
-        fd = (float(plus.min_tension) - float(minus.min_tension)) / (2 * step)
-        assert abs(float(where(g)) - fd) <= 1e-4 * abs(fd)
+        plus = result_values(canonical_case(set_parameter(case, path, p + step)))
+        minus = result_values(canonical_case(set_parameter(case, path, p - step)))
+        fd = (float(plus["min_tension"]) - float(minus["min_tension"])) / (2 * step)
+        assert abs(float(get_parameter(jacobian, path)) - fd) <= 1e-4 * abs(fd)

@@ -1,0 +1,367 @@
+"""The vertical ground test (appendix C): simulation against an independent scipy
+model of eq. (C1), eq. (C2), the two-point solution (C4)-(C5) with both roots, and the
+least-squares identification of F_fr and K with its uncertainty."""
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import deployjax as dj
+from deployjax._measurements import MeasurementError, read_measurements
+
+GROUND_CASE = Path(dj.__file__).parent / "cases" / "ground_test.toml"
+G0 = 9.80665
+
+
+def _ground_dict():
+    return tomllib.loads(GROUND_CASE.read_text())
+
+
+def _reference_ground_test(d, system="mortar"):
+    """Eq. (C1) integrated with DOP853, restarted at each section end and burnout."""
+    rho, p = d["atmosphere"]["density"], d["atmosphere"]["pressure"]
+    g = d["planet"]["gravity"]
+    sections = d["parachute"]["sections"]
+    bag = d["bag"]
+    ends = np.cumsum([s["length"] for s in sections])
+    total = sum(s["mass"] for s in sections)
+    if system == "rocket":
+        r = d["rocket"]
+        burn = r["total_impulse"] / r["thrust"]
+        m0 = r["total_impulse"] / (r["mass_fraction"] * r["specific_impulse"] * G0)
+        flow = r["thrust"] / (r["specific_impulse"] * G0)
+        drag_area = bag["drag_area"] + r["drag_area"]
+        rate0 = r["initial_rate"]
+    else:
+        burn, m0, flow, drag_area = 0.0, 0.0, 0.0, bag["drag_area"]
+        rate0 = d["mortar"]["ejection_velocity"]
+
+    def rhs(t, y, k, burning):
+        s = sections[k]
+        start = ends[k] - s["length"]
+        unfurled = sum(q["mass"] for q in sections[:k]) + s["mass"] / s["length"] * (
+            y[0] - start
+        )
+        exit_mass = total - unfurled + bag["mass"] + m0 - flow * min(t, burn)
+        kr = s["pressure_parameter"] * y[1]
+        resistance = s["friction"] + p * bag["area"] * kr / (1 + kr)
+        thrust = d["rocket"]["thrust"] if burning else 0.0
+        accel = (
+            thrust / exit_mass
+            - g
+            - (resistance + 0.5 * rho * y[1] ** 2 * drag_area) / exit_mass
+        )
+        return [y[1], accel]
+
+    t, y, k, burning = 0.0, [0.0, rate0], 0, system == "rocket"
+    while True:
+        t_end = min(burn, 20.0) if burning else 20.0
+        boundary = lambda t, y, *a, end=ends[k]: end - y[0]  # noqa: E731
+        stall = lambda t, y, *a: y[1]  # noqa: E731
+        boundary.terminal = stall.terminal = True
+        boundary.direction = stall.direction = -1
+        sol = solve_ivp(
+            rhs,
+            (t, t_end),
+            y,
+            args=(k, burning),
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-12,
+            events=(boundary, stall),
+        )
+        t, y = sol.t[-1], sol.y[:, -1]
+        if sol.status == 1 and len(sol.t_events[1]):
+            return "stall", t, y
+        if sol.status == 1:
+            if k == len(sections) - 1:
+                return "full_stretch", t, y
+            k, y = k + 1, [ends[k], y[1]]
+        elif burning:
+            burning = False
+        else:
+            return "time_limit", t, y
+
+
+@pytest.mark.parametrize("system", ["mortar", "rocket"])
+def test_ground_test_matches_reference(system):
+    d = _ground_dict()
+    if system == "rocket":
+        d["deployment"]["system"] = "rocket"
+        d["rocket"] = {
+            "total_impulse": 2500.0,
+            "thrust": 5000.0,
+            "specific_impulse": 200.0,
+            "mass_fraction": 0.5,
+            "drag_area": 0.01,
+            "wake_factor": 0.5,
+            "initial_rate": 0.0,
+        }
+    status, t_end, y_end = _reference_ground_test(d, system)
+    result = dj.simulate_ground_test(dj.case_from_dict(d))
+    assert dj.status_name(result.status) == status == "full_stretch"
+    np.testing.assert_allclose(result.deployment_time, t_end, rtol=1e-6)
+    np.testing.assert_allclose(result.rate_at_end, y_end[1], rtol=1e-5)
+    assert float(result.vehicle_velocity_at_end) == 1.0  # the vehicle does not move
+
+
+def test_ground_test_stall_matches_reference():
+    d = _ground_dict()
+    d["mortar"]["ejection_velocity"] = 30.0
+    status, t_end, y_end = _reference_ground_test(d)
+    result = dj.simulate_ground_test(dj.case_from_dict(d))
+    assert status == dj.status_name(result.status) == "stall"
+    np.testing.assert_allclose(result.deployment_time, t_end, rtol=1e-6)
+    np.testing.assert_allclose(result.deployed_length, y_end[0], rtol=1e-6)
+
+
+def test_drogue_ground_test_is_refused():
+    with pytest.raises(ValueError, match="drogue"):
+        dj.simulate_ground_test(dj.default_case("drogue"))
+
+
+def _synthetic(case, rate=1000.0):
+    end = float(dj.simulate_ground_test(case).deployment_time)
+    times = np.arange(0.0, end, 1.0 / rate)
+    state = np.asarray(dj.simulate_ground_test(case, sample_times=times).samples.state)
+    return times, state[:, 0], state[:, 1]
+
+
+def _resistance(section, rate, pressure=101325.0, area=0.2):
+    kr = section["pressure_parameter"] * rate
+    return section["friction"] + pressure * area * kr / (1 + kr)
+
+
+def test_eq_c2_recovers_the_resistance():
+    d = _ground_dict()
+    # Tight tolerance: the synthetic record is interpolated between solver steps, and
+    # eq. (C2) differentiates it twice.
+    d["simulation"].update(rtol=1e-11, atol=1e-11, max_steps=4096)
+    case = dj.case_from_dict(d)
+    times, x, _ = _synthetic(case, rate=2000.0)
+    rate, resistance = dj.resistance_from_motion(case, times, x, window=15)
+    for k, section in enumerate(d["parachute"]["sections"]):
+        end = sum(s["length"] for s in d["parachute"]["sections"][: k + 1])
+        start = end - section["length"]
+        inside = (x > start + 1.0) & (x < end - 1.0)  # away from the jumps
+        expected = _resistance(section, rate[inside])
+        np.testing.assert_allclose(resistance[inside], expected, rtol=2e-3)
+
+
+def test_two_point_solution_both_roots():
+    friction, k_true = 40.0, 3e-4
+    section = {"friction": friction, "pressure_parameter": k_true}
+    rate_1, rate_2, rate_3 = 50.0, 20.0, 35.0
+    f1, f2, f3 = (_resistance(section, r) for r in (rate_1, rate_2, rate_3))
+    solution = dj.two_point_solution(rate_1, rate_2, f1, f2, 101325.0, 0.2)
+    assert solution.real
+    report, other = solution.report_root, solution.other_root
+    # K sqrt(xdot1 xdot2) = 0.0095 < 1: the report's root is the true one.
+    assert report.pressure_parameter == pytest.approx(k_true, rel=1e-9)
+    assert report.friction == pytest.approx(friction, rel=1e-9)
+    assert report.physical
+    # The roots' product is 1 / (xdot1 xdot2) ...
+    assert report.pressure_parameter * other.pressure_parameter == pytest.approx(
+        1.0 / (rate_1 * rate_2), rel=1e-9
+    )
+    # ... both reproduce both points exactly ...
+    for root in (report, other):
+        for rate, f in ((rate_1, f1), (rate_2, f2)):
+            assert solution.residual(root, rate, f, 101325.0, 0.2) == pytest.approx(
+                0.0, abs=1e-6
+            )
+    # ... and a third point tells them apart.
+    assert abs(solution.residual(report, rate_3, f3, 101325.0, 0.2)) < 1e-6
+    assert abs(solution.residual(other, rate_3, f3, 101325.0, 0.2)) > 1.0
+
+
+def test_two_point_solution_when_the_other_root_is_true():
+    # A vent-less bag with K xdot >> 1: the pressure force is nearly saturated and the
+    # root printed in the report is not the one that generated the data.
+    section = {"friction": 10.0, "pressure_parameter": 0.5}
+    f1, f2 = _resistance(section, 40.0, 1000.0), _resistance(section, 10.0, 1000.0)
+    solution = dj.two_point_solution(40.0, 10.0, f1, f2, 1000.0, 0.2)
+    assert solution.other_root.pressure_parameter == pytest.approx(0.5, rel=1e-9)
+    assert solution.report_root.pressure_parameter == pytest.approx(
+        1 / (400 * 0.5), rel=1e-9
+    )
+
+
+def test_two_point_solution_refuses_equal_points():
+    with pytest.raises(ValueError):
+        dj.two_point_solution(10.0, 10.0, 5.0, 6.0, 1e5, 0.2)
+
+
+def test_least_squares_fit_recovers_parameters_within_two_sigma():
+    """1 cm position noise at 1 kHz: over several noise draws the true F_fr and K of
+    both sections fall inside the reported 2-sigma intervals in most trials."""
+    d = _ground_dict()
+    truth = dj.case_from_dict(d)
+    times, x, _ = _synthetic(truth)
+    guess = dj.set_parameters(
+        truth,
+        {
+            "parachute.sections[0].friction": 45.0,
+            "parachute.sections[1].friction": 40.0,
+            "parachute.sections[0].pressure_parameter": 2.6e-4,
+            "parachute.sections[1].pressure_parameter": 3.0e-4,
+        },
+    )
+    true_values = [
+        (s["friction"], s["pressure_parameter"]) for s in d["parachute"]["sections"]
+    ]
+    inside = total = 0
+    errors = []
+    for seed in range(8):
+        noisy = x + np.random.default_rng(seed).normal(0.0, 0.01, len(x))
+        fit = dj.fit_resistance(guess, times, noisy)
+        assert fit.converged
+        assert len(fit.sections) == 2 and fit.points == len(x)
+        assert fit.residual_rms == pytest.approx(0.01, rel=0.1)
+        for section, (friction, k) in zip(fit.sections, true_values, strict=True):
+            for value, std, true in (
+                (section.friction, section.friction_std, friction),
+                (section.pressure_parameter, section.pressure_parameter_std, k),
+            ):
+                assert std > 0
+                total += 1
+                inside += abs(value - true) <= 2 * std
+                errors.append((value - true) / std)
+    assert inside >= 0.8 * total, (inside, total)
+    # Standardised errors have roughly unit spread: the errors are honest.
+    assert 0.5 < np.std(errors) < 1.6
+
+
+def test_fit_with_rates_and_uncovered_section():
+    d = _ground_dict()
+    d["mortar"]["ejection_velocity"] = 36.0  # stalls inside the canopy? check below
+    truth = dj.case_from_dict(d)
+    result = dj.simulate_ground_test(truth)
+    times, x, rate = _synthetic(truth)
+    rng = np.random.default_rng(3)
+    fit = dj.fit_resistance(
+        truth,
+        times,
+        x + rng.normal(0, 0.01, len(x)),
+        rate + rng.normal(0, 0.05, len(x)),
+    )
+    covered = [s.index for s in fit.sections]
+    expected = [
+        i
+        for i, start in enumerate([0.0, 30.0])
+        if start < float(result.deployed_length)
+    ]
+    assert covered == expected
+    assert fit.rate_residual_rms == pytest.approx(0.05, rel=0.15)
+    s0 = fit.sections[0]
+    assert abs(s0.friction - 30.0) < 3 * s0.friction_std
+
+
+BAD_FILES = {
+    "missing column": (
+        "t,rate\n" + "".join(f"{i},{i}\n" for i in range(20)),
+        "missing column 'x'",
+    ),
+    "unknown column": (
+        "t,x,y\n" + "".join(f"{i},{i},1\n" for i in range(20)),
+        "unknown column 'y'",
+    ),
+    "not a number": (
+        "t,x\n" + "".join(f"{i},{i}\n" for i in range(20)) + "21,abc\n",
+        "not a number",
+    ),
+    "non-finite": (
+        "t,x\n" + "".join(f"{i},{i}\n" for i in range(20)) + "21,nan\n",
+        "not finite",
+    ),
+    "short": ("t,x\n0,0\n1,1\n", "at least"),
+    "non-monotonic": (
+        "t,x\n" + "".join(f"{i},{i}\n" for i in range(20)) + "5,3\n",
+        "not increasing",
+    ),
+    "ragged": (
+        "t,x\n" + "".join(f"{i},{i}\n" for i in range(20)) + "21\n",
+        "expected 2 values",
+    ),
+    "empty": ("", "empty file"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_FILES))
+def test_bad_measurement_files(tmp_path, name):
+    text, message = BAD_FILES[name]
+    path = tmp_path / "m.csv"
+    path.write_text(text)
+    with pytest.raises(MeasurementError, match=message):
+        read_measurements(path)
+
+
+def _run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "deployjax", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def test_cli_ground_test_csv_and_fit(tmp_path):
+    csv = tmp_path / "test.csv"
+    done = _run("ground-test", "--json", "--csv", str(csv))
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert out["status"] == "full_stretch"
+    data = read_measurements(csv)
+    assert set(data) == {"t", "x", "rate"}
+    assert np.allclose(np.diff(data["t"]), 1e-3)
+    noisy = tmp_path / "noisy.csv"
+    rng = np.random.default_rng(0)
+    noisy.write_text(
+        "t,x\n"
+        + "".join(
+            f"{float(t)!r},{float(x + rng.normal(0, 0.01))!r}\n"
+            for t, x in zip(data["t"], data["x"], strict=True)
+        )
+    )
+    plot = tmp_path / "fit.png"
+    done = _run("fit", str(GROUND_CASE), str(noisy), "--json", "--plot", str(plot))
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert set(out) == {"sections", "residual_rms", "points"}
+    assert [s["name"] for s in out["sections"]] == ["suspension lines", "canopy"]
+    lines = out["sections"][0]
+    assert set(lines) == {"name", "friction", "pressure_parameter"}
+    assert abs(lines["friction"]["value"] - 30.0) < 3 * lines["friction"]["std"]
+    assert out["points"] == len(data["t"])
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_cli_fit_bad_input_exits_2(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x\n1,2\n")
+    done = _run("fit", str(GROUND_CASE), str(bad))
+    assert (
+        done.returncode == 2
+        and "at least" in done.stderr
+        and "Traceback" not in done.stderr
+    )
+    done = _run("fit", str(GROUND_CASE), str(tmp_path / "none.csv"))
+    assert done.returncode == 2 and "no such measurement file" in done.stderr
+    done = _run(
+        "ground-test",
+        str(Path(dj.__file__).parent / "cases" / "default.toml"),
+        "--json",
+    )
+    assert done.returncode == 0  # a mortar flight case also runs as a ground test
+    drogue = tmp_path / "drogue.toml"
+    drogue.write_text(
+        dj.default_case_text().replace('system = "mortar"', 'system = "drogue"')
+    )
+    done = _run("ground-test", str(drogue))
+    assert done.returncode == 2 and "drogue" in done.stderr
