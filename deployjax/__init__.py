@@ -71,6 +71,7 @@ from ._simulate import simulate as simulate
 from ._simulate import simulate_case as simulate_case
 from ._status import Status as Status
 from ._status import status_name as status_name
+from ._status import status_names as status_names
 from ._systems import AbstractExtractionSystem as AbstractExtractionSystem
 from ._systems import Drogue as Drogue
 from ._systems import Mortar as Mortar

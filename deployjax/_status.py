@@ -25,3 +25,11 @@ STATUS_NAMES: tuple[str, ...] = tuple(
 def status_name(status) -> str:
     """The name (``"full_stretch"``, ``"stall"``, ...) of a scalar status value."""
     return STATUS_NAMES[int(status._value)]
+
+
+def status_names(status) -> list[str]:
+    """The names of a batch of status values (e.g. from a vmapped simulation), in
+    batch order (flattened)."""
+    import numpy as np
+
+    return [STATUS_NAMES[int(i)] for i in np.asarray(status._value).reshape(-1)]
