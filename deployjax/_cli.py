@@ -463,7 +463,31 @@ def _parser() -> argparse.ArgumentParser:
         "--plot", metavar="FILE", help="write measured vs fitted motion and residuals"
     )
     fit.set_defaults(func=_cmd_fit)
+    _add_plugin_commands(commands, add_case_arguments)
     return parser
+
+
+class PluginContext:
+    """What a plugin's ``register(commands, context)`` gets from the command line:
+    ``add_case_arguments(parser)`` adds ``CASE``, ``--system`` and ``--json``;
+    ``load_case(args)`` loads the case those name (a bad case exits 2);
+    ``BadInput`` is the exception to raise for a one-line user error (exit 2)."""
+
+    def __init__(self, add_case_arguments):
+        self.add_case_arguments = add_case_arguments
+        self.load_case = _load
+        self.BadInput = _BadInput
+
+
+def _add_plugin_commands(commands, add_case_arguments) -> None:
+    """Subcommands registered by other packages under the ``deployjax.commands``
+    entry-point group (e.g. ``optimize``'s ``minimum``). deployjax does not import
+    them itself."""
+    from importlib.metadata import entry_points
+
+    context = PluginContext(add_case_arguments)
+    for entry_point in entry_points(group="deployjax.commands"):
+        entry_point.load()(commands, context)
 
 
 def main(argv: list[str] | None = None) -> int:

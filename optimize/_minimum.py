@@ -1,0 +1,268 @@
+"""Exact minimum designs: the smallest value of one design variable that meets every
+constraint, found by root finding on the binding constraint, with its sensitivities
+by the implicit function theorem.
+
+This is the report's own procedure for a forced-ejection system ("the integration is
+performed for a range of ejection velocities until the minimum velocity for which
+the suspension-line tension ... is non-negative throughout the deployment sequence"),
+made exact and differentiable, and applied to each system's main design variable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from deployjax import (
+    Case,
+    get_parameter,
+    gradient_by_path,
+    reaction_load,
+    set_parameter,
+)
+from deployjax._sensitivity import result_jacobian
+from deployjax._simulate import canonical_case
+
+from ._constraints import CONSTRAINTS, constraint_margins
+
+#: Each system's main design variable and the bounds searched by default.
+DESIGN_VARIABLES: dict[str, tuple[str, tuple[float, float]]] = {
+    "mortar": ("mortar.ejection_velocity", (1.0, 200.0)),
+    "drogue": ("drogue.drag_area", (0.01, 100.0)),
+    "rocket": ("rocket.total_impulse", (10.0, 1.0e5)),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class MinimumDesign:
+    """The smallest value of a design variable that meets the constraints.
+
+    Attributes:
+        system: ``"mortar"``, ``"drogue"`` or ``"rocket"``.
+        variable: the design variable's parameter path.
+        value: the minimum value; ``None`` when no value in the bounds meets even one
+            combination of the constraints.
+        binding: the constraint whose root is the minimum (``"min_tension"``,
+            ``"full_stretch"``, ``"deployment_time"``, ``"reaction_load"``), or
+            ``"lower_bound"`` when the lower bound already meets every constraint.
+        feasible: whether ``value`` meets every constraint.
+        violated: constraints that ``value`` does not meet (they cannot be met
+            together with the others anywhere in the bounds).
+        margins: every constraint's margin at ``value`` (>= 0: met).
+        sensitivities: d value / d parameter for every parameter of the case, by the
+            implicit function theorem on the binding constraint (empty when
+            ``binding`` is ``"lower_bound"`` or there is no value).
+        bounds: the bounds searched.
+        evaluations: simulations run.
+    """
+
+    system: str
+    variable: str
+    value: float | None
+    binding: str | None
+    feasible: bool
+    violated: tuple[str, ...]
+    margins: dict[str, float]
+    sensitivities: dict[str, float]
+    bounds: tuple[float, float]
+    evaluations: int
+
+    def to_json(self) -> dict:
+        """The ``deployjax minimum --json`` object."""
+        return {
+            "system": self.system,
+            "variable": self.variable,
+            "value": self.value,
+            "binding": self.binding,
+            "feasible": self.feasible,
+            "violated": list(self.violated),
+            "margins": self.margins,
+            "sensitivities": self.sensitivities,
+            "bounds": list(self.bounds),
+        }
+
+
+_margins_jit = eqx.filter_jit(constraint_margins)
+
+
+def _margin_gradient(case: Case, binding: str) -> dict[str, float]:
+    """d margin / d parameter of one constraint, by path.
+
+    Built from the simulation's own Jacobian (:func:`deployjax.result_jacobian`,
+    compiled once per case structure and shared with ``deployjax sensitivities``)
+    plus the derivatives of the margins' explicit terms.
+    """
+    if binding == "reaction_load":
+        gradient = _reaction_load_gradient(case)
+        by_path = {p: -v for p, v in gradient_by_path(gradient, case).items()}
+        by_path["constraints.max_reaction_load"] = 1.0
+        return by_path
+    jacobian = result_jacobian(case)
+    if binding == "min_tension":
+        by_path = gradient_by_path(jacobian["min_tension"], case)
+        by_path["constraints.min_tension"] = -1.0
+    elif binding == "deployment_time":
+        by_path = {
+            p: -v
+            for p, v in gradient_by_path(jacobian["deployment_time"], case).items()
+        }
+        by_path["constraints.max_deployment_time"] = 1.0
+    else:  # full_stretch: the rate at full stretch, zero at the threshold
+        by_path = gradient_by_path(jacobian["rate_at_end"], case)
+    return by_path
+
+
+@eqx.filter_jit
+def _reaction_load_gradient(case: Case):
+    return jax.grad(reaction_load)(case)
+
+
+class _Evaluator:
+    """Margins of the case with the variable set to a value (memoised)."""
+
+    def __init__(self, case: Case, variable: str):
+        self.case = canonical_case(case)
+        self.variable = variable
+        self.cache: dict[float, dict[str, float]] = {}
+
+    def __call__(self, value: float) -> dict[str, float]:
+        if value not in self.cache:
+            case = canonical_case(set_parameter(self.case, self.variable, value))
+            margins = _margins_jit(case)
+            self.cache[value] = {c: float(margins[c]) for c in CONSTRAINTS}
+        return self.cache[value]
+
+
+def _root(evaluate: _Evaluator, name: str, low: float, high: float, xtol: float):
+    """The sign change of margin ``name`` in [low, high] (negative at ``low``), by
+    the Illinois variant of regula falsi: bracketing like bisection, superlinear like
+    the secant method."""
+    f_low, f_high = evaluate(low)[name], evaluate(high)[name]
+    side = 0
+    for _ in range(200):
+        if high - low <= xtol:
+            break
+        middle = (low * f_high - high * f_low) / (f_high - f_low)
+        if not low < middle < high:
+            middle = 0.5 * (low + high)
+        f_middle = evaluate(middle)[name]
+        if f_middle < 0:
+            low, f_low = middle, f_middle
+            if side == -1:
+                f_high *= 0.5
+            side = -1
+        else:
+            high, f_high = middle, f_middle
+            if side == 1:
+                f_low *= 0.5
+            side = 1
+    return high  # the feasible end of the final bracket
+
+
+def minimum_design(
+    case: Case,
+    *,
+    system: str | None = None,
+    variable: str | None = None,
+    bounds: tuple[float, float] | None = None,
+    grid: int = 24,
+    xtol: float = 1e-9,
+    sensitivities: bool = True,
+) -> MinimumDesign:
+    """The smallest value of ``variable`` in ``bounds`` that meets every constraint.
+
+    Args:
+        case: the case; its ``[constraints]`` table sets the requirements.
+        system: the system to design (default: ``case.deployment.system``).
+        variable: the design variable's parameter path (default: the system's, see
+            :data:`DESIGN_VARIABLES`).
+        bounds: (low, high) searched; default from :data:`DESIGN_VARIABLES`.
+        grid: geometric grid points that bracket the answer before root finding.
+        xtol: relative tolerance on the value.
+        sensitivities: also compute d value / d parameter (one reverse-mode pass).
+
+    The grid is scanned for the first point that meets the constraints; between it
+    and the grid point before, each constraint that changes from violated to met is
+    solved for its root, and the largest root is the minimum (its constraint binds).
+    When no grid point meets every constraint, the largest combination that some
+    point meets is solved instead and the rest are reported as ``violated``: the
+    design is infeasible within the bounds. A feasible island narrower than the grid
+    spacing can be missed; raise ``grid`` if the margins are not monotone.
+
+    Sensitivities: at the root, ``m(value, p) = 0`` for the binding margin ``m``, so
+    ``d value / d p = -(dm/dp) / (dm/d value)``.
+    """
+    if system is not None:
+        case = case.with_system(system)
+    system = case.deployment.system
+    default_variable, default_bounds = DESIGN_VARIABLES[system]
+    variable = variable or default_variable
+    low, high = bounds or default_bounds
+    if not (0 < low < high and math.isfinite(high)):
+        raise ValueError(f"bounds must satisfy 0 < low < high, got {(low, high)}")
+    get_parameter(case, variable)  # a clear error for an unknown path
+    evaluate = _Evaluator(case, variable)
+
+    points = list(np.geomspace(low, high, grid))
+    met = np.array([[evaluate(v)[c] >= 0 for c in CONSTRAINTS] for v in points])
+    chosen: tuple[str, ...] | None = None
+    for size in range(len(CONSTRAINTS), 0, -1):
+        for subset in itertools.combinations(range(len(CONSTRAINTS)), size):
+            if met[:, subset].all(axis=1).any():
+                chosen = tuple(CONSTRAINTS[i] for i in subset)
+                break
+        if chosen:
+            break
+    if chosen is None:
+        return MinimumDesign(
+            system,
+            variable,
+            None,
+            None,
+            False,
+            CONSTRAINTS,
+            {},
+            {},
+            (low, high),
+            len(evaluate.cache),
+        )
+    indices = [CONSTRAINTS.index(c) for c in chosen]
+    first = int(np.argmax(met[:, indices].all(axis=1)))
+    if first == 0:
+        value, binding = points[0], "lower_bound"
+    else:
+        before, after = points[first - 1], points[first]
+        roots = {
+            name: _root(evaluate, name, before, after, xtol * after)
+            for name in chosen
+            if evaluate(before)[name] < 0
+        }
+        binding = max(roots, key=roots.get)
+        value = roots[binding]
+    margins = evaluate(value)
+    violated = tuple(c for c in CONSTRAINTS if margins[c] < 0 and c not in chosen)
+    derivatives: dict[str, float] = {}
+    if sensitivities and binding != "lower_bound":
+        at_value = canonical_case(set_parameter(evaluate.case, variable, value))
+        by_path = _margin_gradient(at_value, binding)
+        slope = by_path[variable]
+        derivatives = {
+            path: -d / slope for path, d in by_path.items() if path != variable
+        }
+    return MinimumDesign(
+        system=system,
+        variable=variable,
+        value=float(value),
+        binding=binding,
+        feasible=not violated and all(margins[c] >= 0 for c in chosen),
+        violated=violated,
+        margins=margins,
+        sensitivities=derivatives,
+        bounds=(low, high),
+        evaluations=len(evaluate.cache),
+    )

@@ -1,0 +1,140 @@
+"""Exact minimum designs (optimize.minimum_design): the root of the binding
+constraint against an independent scipy root of the scipy reference model, and its
+implicit-function-theorem sensitivities against re-solved minima."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from reference import reference_simulate
+from scipy.optimize import brentq
+
+import deployjax as dj
+from optimize import minimum_design
+
+
+def _reference_minimum(d, system, path, margin, low, high):
+    table, key = path.split(".")
+
+    def f(value):
+        d[table][key] = value
+        return margin(reference_simulate(d, system))
+
+    return brentq(f, low, high, xtol=1e-12, rtol=1e-12)
+
+
+def test_mortar_required_ejection_velocity(default_dict):
+    # The report's procedure: the smallest ejection velocity for which T_V >= 0
+    # throughout. The default case's eq. (9) load then exceeds max_reaction_load.
+    design = minimum_design(dj.case_from_dict(default_dict), sensitivities=False)
+    expected = _reference_minimum(
+        default_dict,
+        "mortar",
+        "mortar.ejection_velocity",
+        lambda r: r["min_tension"],
+        30.0,
+        60.0,
+    )
+    assert design.binding == "min_tension"
+    assert design.value == pytest.approx(expected, rel=1e-6)
+    assert abs(design.margins["min_tension"]) < 1e-4
+    assert not design.feasible and design.violated == ("reaction_load",)
+    # Just below the minimum the plain simulation has slack lines.
+    case = dj.case_from_dict(default_dict)
+    below = dj.simulate(
+        dj.set_parameter(case, "mortar.ejection_velocity", design.value * (1 - 1e-4))
+    )
+    above = dj.simulate(
+        dj.set_parameter(case, "mortar.ejection_velocity", design.value * (1 + 1e-4))
+    )
+    assert float(below.min_tension) < 0 < float(above.min_tension)
+
+
+def test_mortar_feasible_with_a_stronger_vehicle(default_dict):
+    default_dict["constraints"]["max_reaction_load"] = 60000.0
+    design = minimum_design(dj.case_from_dict(default_dict), sensitivities=False)
+    assert design.feasible and design.violated == ()
+    assert design.margins["reaction_load"] > 0
+
+
+def test_drogue_minimum_is_bound_by_deployment_time(default_dict):
+    # The report: "In general, the limiting constraint for a drogue system is the
+    # maximum allowed deployment time."
+    design = minimum_design(dj.case_from_dict(default_dict), system="drogue")
+    expected = _reference_minimum(
+        default_dict,
+        "drogue",
+        "drogue.drag_area",
+        lambda r: 2.0 - r["deployment_time"],
+        3.0,
+        6.0,
+    )
+    assert design.binding == "deployment_time" and design.feasible
+    assert design.value == pytest.approx(expected, rel=1e-6)
+
+
+def test_sensitivities_match_re_solved_minima(default_dict):
+    case = dj.case_from_dict(default_dict, system="drogue")
+    design = minimum_design(case)
+    for path in ("vehicle.mass", "constraints.max_deployment_time", "bag.wake_factor"):
+        p = float(dj.get_parameter(case, path))
+        step = 1e-4 * p
+        plus = minimum_design(
+            dj.set_parameter(case, path, p + step), sensitivities=False
+        )
+        minus = minimum_design(
+            dj.set_parameter(case, path, p - step), sensitivities=False
+        )
+        fd = (plus.value - minus.value) / (2 * step)
+        assert design.sensitivities[path] == pytest.approx(fd, rel=1e-4), path
+
+
+def test_rocket_minimum_and_lower_bound(default_dict):
+    case = dj.case_from_dict(default_dict, system="rocket")
+    design = minimum_design(case, sensitivities=False)
+    assert design.feasible
+    assert design.binding in ("min_tension", "full_stretch", "deployment_time")
+    margin = design.margins[design.binding]
+    assert abs(margin) < 1e-6 * max(1.0, abs(margin)) + 1e-6
+    # Starting the search above the minimum: the lower bound already meets everything.
+    high = minimum_design(case, bounds=(design.value * 1.5, 1e5), sensitivities=False)
+    assert high.binding == "lower_bound" and high.value == pytest.approx(
+        design.value * 1.5
+    )
+
+
+def test_bad_variable_and_bounds(default_dict):
+    case = dj.case_from_dict(default_dict)
+    with pytest.raises(KeyError, match="vehicle.mas"):
+        minimum_design(case, variable="vehicle.mas")
+    with pytest.raises(ValueError, match="bounds"):
+        minimum_design(case, bounds=(10.0, 5.0))
+
+
+def test_cli_minimum_json(capsys):
+    from deployjax._cli import main
+
+    assert main(["minimum", "--system", "drogue", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"system", "variable", "value", "binding", "sensitivities"} <= set(out)
+    assert out["system"] == "drogue" and out["variable"] == "drogue.drag_area"
+    assert out["binding"] == "deployment_time"
+    assert np.isfinite(out["sensitivities"]["vehicle.mass"])
+
+
+def test_cli_minimum_text_and_bad_variable(capsys):
+    from deployjax._cli import main
+
+    assert main(["minimum"]) == 0
+    text = capsys.readouterr().out
+    assert "binding constraint: min_tension" in text and "infeasible" in text
+    bad = subprocess.run(
+        [sys.executable, "-m", "deployjax", "minimum", "--variable", "vehicle.mas"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert bad.returncode == 2 and "vehicle.mas" in bad.stderr
+    assert "Traceback" not in bad.stderr
