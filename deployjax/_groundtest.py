@@ -97,8 +97,7 @@ def resistance_from_motion(case: Case, time, x, *, window: int = 25):
     """
     check_ground_test_case(case)
     time = np.asarray(time, dtype=float)
-    _, rate, acceleration = local_derivatives(time, x, window=window)
-    smooth_x = local_derivatives(time, x, window=window)[0]
+    smooth_x, rate, acceleration = local_derivatives(time, x, window=window)
     parachute = case.parachute
     lengths = np.asarray(parachute.lengths)
     masses = np.asarray(parachute.masses)

@@ -395,8 +395,7 @@ def simulate_case(
         steps, final = solution.ys
         step_times, final_times = solution.ts
         final_time = final_times[-1]
-        final_state = final[0]
-        final_state = final_state[-1]
+        final_state = final[0][-1]
 
         ok = (solution.result == diffrax.RESULTS.successful) | (
             solution.result == diffrax.RESULTS.event_occurred
