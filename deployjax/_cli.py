@@ -109,37 +109,37 @@ def _cmd_simulate(args) -> int:
 
 def _cmd_sensitivities(args) -> int:
     case = _load(args)
-    from ._paths import get_parameter
-    from ._sensitivity import SENSITIVITY_OUTPUTS, sensitivities
-    from ._simulate import simulate
+    from ._sensitivity import (
+        SENSITIVITY_OUTPUTS,
+        normalized_sensitivities,
+        result_values,
+        sensitivities,
+    )
+    from ._simulate import canonical_case
 
     derivatives = sensitivities(case)
     if args.json:
         print(json.dumps(derivatives, allow_nan=False))
         return 0
-    result = simulate(case, save_series=False)
-    values = {name: float(getattr(result, name)) for name in SENSITIVITY_OUTPUTS}
+    outputs = result_values(canonical_case(case))
+    values = {name: float(outputs[name]) for name in SENSITIVITY_OUTPUTS}
+    normalized = normalized_sensitivities(case, derivatives, values)
     print(f"case: {case.name}   system: {case.deployment.system}")
     print("values: " + ", ".join(f"{k} = {v:.6g}" for k, v in values.items()))
     print("normalized sensitivity (p/f) df/dp, largest first; raw df/dp in brackets")
-    rows = []
-    for path in derivatives[SENSITIVITY_OUTPUTS[0]]:
-        p = float(get_parameter(case, path))
-        normalized = [
-            p * derivatives[name][path] / values[name] if values[name] else 0.0
-            for name in SENSITIVITY_OUTPUTS
-        ]
-        rows.append((max(abs(v) for v in normalized), path, normalized))
-    rows.sort(key=lambda r: -r[0])
-    width = max(len(r[1]) for r in rows)
+    paths = sorted(
+        derivatives[SENSITIVITY_OUTPUTS[0]],
+        key=lambda path: -max(abs(normalized[n][path]) for n in SENSITIVITY_OUTPUTS),
+    )
+    width = max(len(path) for path in paths)
     header = f"{'parameter':<{width}}" + "".join(
         f"  {n:>26}" for n in SENSITIVITY_OUTPUTS
     )
     print(header)
-    for _, path, normalized in rows:
+    for path in paths:
         cells = "".join(
-            f"  {v:>+10.4f} [{derivatives[n][path]:>+12.4e}]"
-            for v, n in zip(normalized, SENSITIVITY_OUTPUTS, strict=True)
+            f"  {normalized[n][path]:>+10.4f} [{derivatives[n][path]:>+12.4e}]"
+            for n in SENSITIVITY_OUTPUTS
         )
         print(f"{path:<{width}}{cells}")
     return 0
@@ -499,6 +499,11 @@ def main(argv: list[str] | None = None) -> int:
     enable_compilation_cache()
     try:
         return args.func(args)
+    except BrokenPipeError:  # e.g. `deployjax sensitivities | head`
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except _BadInput as error:
         print(f"deployjax {args.command}: error: {error}", file=sys.stderr)
         return _EXIT_BAD_INPUT

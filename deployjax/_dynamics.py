@@ -94,26 +94,39 @@ class Forces(eqx.Module):
     line_tension: FloatScalar
 
 
+def _pack_terms(time, state, case: Case, segment: Segment):
+    """Unfurled mass m_u, m_e (eq. A5), ambient pressure and F_re (eq. 8): the terms
+    the flight and the ground-test equations share."""
+    x, rate, altitude = state[0], state[1], state[3]
+    unfurled_mass = segment.mass_before + segment.linear_density * (x - segment.start)
+    furled_mass = case.parachute.total_mass - unfurled_mass
+    exit_mass = furled_mass + case.bag.mass + case.system.extractor_mass(time)
+    ambient_pressure = case.atmosphere.pressure_at(altitude)
+    resistance = unfurling_resistance(
+        rate,
+        ambient_pressure,
+        case.bag.area,
+        segment.friction,
+        segment.pressure_parameter,
+    )
+    return unfurled_mass, exit_mass, ambient_pressure, resistance
+
+
 def deployment_forces(
     time: FloatScalarLike, state: State, case: Case, segment: Segment
 ) -> Forces:
     """Evaluate eqs. (1), (2), (4) and (8) at ``time`` and ``state``."""
-    x, rate, velocity, altitude = state[0], state[1], state[2], state[3]
+    rate, velocity, altitude = state[1], state[2], state[3]
     system = case.system
     bag = case.bag
     sin_gamma = case.flight.sin_flight_path_angle
     gravity = case.planet.gravity
 
-    unfurled_mass = segment.mass_before + segment.linear_density * (x - segment.start)
-    furled_mass = case.parachute.total_mass - unfurled_mass
-    exit_mass = furled_mass + bag.mass + system.extractor_mass(time)
-    carried_mass = case.vehicle.mass + unfurled_mass
-
-    dynamic_pressure = 0.5 * case.atmosphere.density_at(altitude) * velocity**2
-    ambient_pressure = case.atmosphere.pressure_at(altitude)
-    resistance = unfurling_resistance(
-        rate, ambient_pressure, bag.area, segment.friction, segment.pressure_parameter
+    unfurled_mass, exit_mass, ambient_pressure, resistance = _pack_terms(
+        time, state, case, segment
     )
+    carried_mass = case.vehicle.mass + unfurled_mass
+    dynamic_pressure = 0.5 * case.atmosphere.density_at(altitude) * velocity**2
     pickup = segment.linear_density * rate**2  # m' xdot^2, momentum of unfurling
     vehicle_drag = case.vehicle.drag_area * dynamic_pressure
 
@@ -160,19 +173,15 @@ def ground_test_forces(
     ``T_V = m' xdot^2 + F_re + m_u g``. The atmosphere is evaluated at
     ``flight.altitude`` (the test site) and ``planet.gravity`` is the site's gravity.
     """
-    x, rate, altitude = state[0], state[1], state[3]
+    rate, altitude = state[1], state[3]
     system = case.system
     bag = case.bag
     gravity = case.planet.gravity
 
-    unfurled_mass = segment.mass_before + segment.linear_density * (x - segment.start)
-    furled_mass = case.parachute.total_mass - unfurled_mass
-    exit_mass = furled_mass + bag.mass + system.extractor_mass(time)
-    bag_dynamic_pressure = 0.5 * case.atmosphere.density_at(altitude) * rate**2
-    ambient_pressure = case.atmosphere.pressure_at(altitude)
-    resistance = unfurling_resistance(
-        rate, ambient_pressure, bag.area, segment.friction, segment.pressure_parameter
+    unfurled_mass, exit_mass, ambient_pressure, resistance = _pack_terms(
+        time, state, case, segment
     )
+    bag_dynamic_pressure = 0.5 * case.atmosphere.density_at(altitude) * rate**2
     thrust = system.extraction_force(0.0, segment.burning)  # F_T alone (q = 0)
     extractor_drag_area = getattr(system, "drag_area", 0.0)
     drag = bag_dynamic_pressure * (bag.drag_area + extractor_drag_area)
@@ -219,8 +228,8 @@ class GroundTestDynamics(AbstractDynamics):
 
 
 def vector_field(time: FloatScalarLike, state: State, args) -> State:
-    """d(state)/dt for diffrax: ``args = (case, segment[, dynamics])``."""
-    case, segment, dynamics = _unpack(args)
+    """d(state)/dt for diffrax: ``args = (case, segment, dynamics)``."""
+    case, segment, dynamics = args
     forces = dynamics.forces(time, state, case, segment)
     return jnp.stack(
         [
@@ -230,12 +239,6 @@ def vector_field(time: FloatScalarLike, state: State, args) -> State:
             forces.climb_rate,
         ]
     )
-
-
-def _unpack(args):
-    if len(args) == 2:
-        return (*args, FlightDynamics())
-    return args
 
 
 def tension_and_rate(
