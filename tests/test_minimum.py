@@ -91,6 +91,28 @@ def test_sensitivities_match_re_solved_minima(default_dict):
         assert design.sensitivities[path] == pytest.approx(fd, rel=1e-4), path
 
 
+def test_min_tension_sensitivities_match_re_solved_minima(default_dict):
+    # The mortar's minimum is bound by min_tension: the other IFT branch.
+    case = dj.case_from_dict(default_dict)
+    design = minimum_design(case)
+    assert design.binding == "min_tension"
+    for path in (
+        "vehicle.mass",
+        "constraints.min_tension",
+        "parachute.sections[0].friction",
+    ):
+        p = float(dj.get_parameter(case, path))
+        step = 1e-4 * max(abs(p), 1.0)
+        plus = minimum_design(
+            dj.set_parameter(case, path, p + step), sensitivities=False
+        )
+        minus = minimum_design(
+            dj.set_parameter(case, path, p - step), sensitivities=False
+        )
+        fd = (plus.value - minus.value) / (2 * step)
+        assert design.sensitivities[path] == pytest.approx(fd, rel=1e-4), path
+
+
 def test_rocket_minimum_and_lower_bound(default_dict):
     case = dj.case_from_dict(default_dict, system="rocket")
     design = minimum_design(case, sensitivities=False)
