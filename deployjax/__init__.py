@@ -24,6 +24,11 @@ from ._casefile import load_case as load_case
 from ._casefile import loads_case as loads_case
 from ._casefile import save_case as save_case
 from ._constants import STANDARD_GRAVITY as STANDARD_GRAVITY
+from ._design import (
+    DEFAULT_STRUCTURE_WEIGHT_PER_REACTION_LOAD as DEFAULT_STRUCTURE_WEIGHT_PER_REACTION_LOAD,
+)
+from ._design import DesignVariable as DesignVariable
+from ._design import OptimizeSettings as OptimizeSettings
 from ._dynamics import AbstractDynamics as AbstractDynamics
 from ._dynamics import FlightDynamics as FlightDynamics
 from ._dynamics import Forces as Forces
@@ -72,6 +77,7 @@ from ._simulate import simulate_case as simulate_case
 from ._status import Status as Status
 from ._status import status_name as status_name
 from ._status import status_names as status_names
+from ._systems import SYSTEMS as SYSTEMS
 from ._systems import AbstractExtractionSystem as AbstractExtractionSystem
 from ._systems import Drogue as Drogue
 from ._systems import Mortar as Mortar

@@ -11,6 +11,7 @@ parameter path ``vehicle.mass``.
 import equinox as eqx
 
 from ._atmosphere import AbstractAtmosphere
+from ._design import OptimizeSettings
 from ._leaf import as_leaf
 from ._parachute import Bag, Parachute
 from ._systems import SYSTEMS, AbstractExtractionSystem, Drogue, Mortar, Rocket
@@ -77,6 +78,7 @@ class Case(eqx.Module):
     ``mortar_weight`` is ``None`` (the calibrated mortar weight model of
     :class:`~deployjax._weights.MortarWeightModel`) unless the case file has a
     ``[mortar_weight]`` table; only the weight estimates read it, not the simulation.
+    ``optimize`` (the ``[optimize]`` table) is read only by the design optimizer.
     """
 
     name: str = eqx.field(static=True)
@@ -93,6 +95,7 @@ class Case(eqx.Module):
     mortar_weight: MortarWeightModel | None = None
     constraints: Constraints = Constraints()
     simulation: Simulation = Simulation()
+    optimize: OptimizeSettings = OptimizeSettings()
 
     def __check_init__(self):
         if getattr(self, self.deployment.system) is None:

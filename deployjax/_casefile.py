@@ -30,6 +30,7 @@ import numpy as np
 
 from ._atmosphere import ATMOSPHERES
 from ._case import Case, Constraints, Deployment, Simulation
+from ._design import DesignVariable, OptimizeSettings
 from ._parachute import Bag, Parachute, Section
 from ._systems import SYSTEMS, Drogue, Mortar, Rocket
 from ._vehicle import Flight, Planet, Vehicle
@@ -257,6 +258,27 @@ SECTION_KEYS: dict[str, Key] = {
     "pressure_parameter": number(NON_NEGATIVE),
 }
 
+#: The plain keys of ``[optimize]`` (``variables`` has its own rules).
+OPTIMIZE_KEYS: dict[str, Key] = {
+    "structure_weight_per_reaction_load": number(NON_NEGATIVE, required=False),
+}
+
+#: The keys of each ``[[optimize.variables]]`` entry.
+VARIABLE_KEYS: dict[str, Key] = {
+    "parameter": string(),
+    "low": number(),
+    "high": number(),
+}
+
+#: Tables whose parameters cannot be design variables: requirements, solver settings,
+#: the weight model and the optimizer's own settings.
+NOT_DESIGN_VARIABLES: tuple[str, ...] = (
+    "constraints",
+    "simulation",
+    "mortar_weight",
+    "optimize",
+)
+
 #: ``[atmosphere] model = ...`` -> the other keys of ``[atmosphere]`` for that model.
 ATMOSPHERE_MODELS: dict[str, AtmosphereModel] = {
     "constant": AtmosphereModel(
@@ -282,6 +304,7 @@ TOP_LEVEL_KEYS: tuple[str, ...] = (
     "mortar_weight",
     "constraints",
     "simulation",
+    "optimize",
 )
 
 #: The tables every case file has ([atmosphere] and [parachute] have their own rules).
@@ -435,6 +458,79 @@ def _check_sections(value: Any) -> list[dict]:
     return sections
 
 
+def _rule_for(path: str, model: str) -> Key | None:
+    """The case-file rule of the parameter at ``path`` (``None`` if it has none)."""
+    head, _, key = path.rpartition(".")
+    if head.startswith("parachute.sections["):
+        return SECTION_KEYS.get(key)
+    if head == "atmosphere":
+        return ATMOSPHERE_MODELS[model].keys.get(key)
+    table = TABLES.get(head)
+    return None if table is None else table.keys.get(key)
+
+
+def _check_optimize(value: Any, case: Case, model: str) -> OptimizeSettings:
+    """The ``[optimize]`` table; design variables must name parameters of ``case``
+    with bounds inside the parameter's own range."""
+    from ._paths import parameter_paths  # _paths imports this module
+
+    path = "optimize"
+    checked = _check_table(path, value, OPTIMIZE_KEYS, extra={"variables"})
+    entries = value.get("variables", [])
+    if not isinstance(entries, list | tuple) or not all(
+        isinstance(e, Mapping) for e in entries
+    ):
+        raise CaseError(
+            f"{path}.variables",
+            "expected an array of tables ([[optimize.variables]]), got "
+            f"{_describe(entries)}",
+        )
+    known = parameter_paths(case, system="all")
+    variables = []
+    first_with_parameter: dict[str, int] = {}
+    for i, entry in enumerate(entries):
+        where = f"{path}.variables[{i}]"
+        variable = _check_table(where, entry, VARIABLE_KEYS)
+        parameter = variable["parameter"]
+        if parameter not in known:
+            close = difflib.get_close_matches(parameter, list(known), n=3, cutoff=0.6)
+            hint = f"; close matches: {', '.join(close)}" if close else ""
+            raise CaseError(
+                f"{where}.parameter",
+                f"{_quote(parameter)} is not a numeric parameter of this case{hint}",
+            )
+        if parameter.split(".")[0].split("[")[0] in NOT_DESIGN_VARIABLES:
+            raise CaseError(
+                f"{where}.parameter",
+                f"{_quote(parameter)} cannot be a design variable (the tables "
+                f"{', '.join(f'[{t}]' for t in NOT_DESIGN_VARIABLES)} are settings, "
+                "not design)",
+            )
+        if parameter in first_with_parameter:
+            raise CaseError(
+                f"{where}.parameter",
+                f"duplicate design variable {_quote(parameter)} (also "
+                f"{path}.variables[{first_with_parameter[parameter]}])",
+            )
+        first_with_parameter[parameter] = i
+        if not variable["low"] < variable["high"]:
+            raise CaseError(
+                f"{where}.high",
+                f"must be > low ({variable['low']!r}), got {variable['high']!r}",
+            )
+        rule = _rule_for(parameter, model)
+        if rule is not None and rule.range is not None:
+            for bound in ("low", "high"):
+                if variable[bound] not in rule.range:
+                    raise CaseError(
+                        f"{where}.{bound}",
+                        f"must be {rule.range} (the range of {parameter}), got "
+                        f"{variable[bound]!r}",
+                    )
+        variables.append(DesignVariable(**variable))
+    return OptimizeSettings(**checked, variables=tuple(variables))
+
+
 def _default_name(source: str) -> str:
     if source.startswith("<") and source.endswith(">"):
         return "case"
@@ -540,9 +636,13 @@ def _build_case(data: Any, system: str | None, source: str) -> Case:
         )
 
     try:
-        return Case(**parts)
+        case = Case(**parts)
     except ValueError as error:  # the modules' own checks; the rules above come first
         raise CaseError("", str(error)) from error
+    if "optimize" in data:
+        settings = _check_optimize(data["optimize"], case, model)
+        case = eqx.tree_at(lambda c: c.optimize, case, settings)
+    return case
 
 
 def loads_case(

@@ -7,9 +7,15 @@ from ._case import Case
 from ._paths import gradient_by_path
 from ._simulate import canonical_case, simulate_case
 
-#: Parameters whose derivatives are not reported: requirements, solver settings and
-#: the weight model, which the simulation does not read.
-_NOT_REPORTED = ("constraints.", "simulation.rtol", "simulation.atol", "mortar_weight.")
+#: Parameters whose derivatives are not reported: requirements, solver settings, the
+#: weight model and the optimizer's settings, which the simulation does not read.
+_NOT_REPORTED = (
+    "constraints.",
+    "simulation.rtol",
+    "simulation.atol",
+    "mortar_weight.",
+    "optimize.",
+)
 #: The results whose sensitivities are reported, in order.
 SENSITIVITY_OUTPUTS: tuple[str, ...] = ("deployment_time", "rate_at_end", "min_tension")
 #: Every differentiable scalar result :func:`result_jacobian` returns.

@@ -2,6 +2,210 @@
 ``deployjax.commands`` entry point)."""
 
 import json
+import math
+import sys
+from pathlib import Path
+
+
+def _positive_int(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+class _Progress:
+    """tqdm progress bars on stderr (off when stderr is not a terminal)."""
+
+    def __init__(self, total: int):
+        self.total = total
+        self.bars: dict = {}
+
+    def __call__(self, system: str, iteration) -> None:
+        from tqdm import tqdm
+
+        if system not in self.bars:
+            self.bars[system] = tqdm(
+                total=self.total,
+                desc=f"optimizing {system}",
+                unit="it",
+                leave=False,
+                disable=None,
+                file=sys.stderr,
+            )
+        bar = self.bars[system]
+        bar.update(1)
+        bar.set_postfix(
+            weight=f"{iteration.objective:.4g} N",
+            violation=f"{iteration.violation:.1e}",
+            refresh=False,
+        )
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
+
+
+def _finite(value):
+    """JSON-safe: non-finite floats become null."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _print_design(design) -> None:
+    verdict = "feasible" if design.feasible else "INFEASIBLE within the bounds"
+    print(f"system:    {design.system}   ({verdict}; {design.iterations} iterations)")
+    for path, value in design.design.items():
+        low, high = design.bounds[path]
+        bound = "   (at a bound)" if path in design.at_bounds else ""
+        print(f"  {path:<32} {value:.8g}   [{low:g}, {high:g}]{bound}")
+    print(f"weight:    {design.objective:.6g} N")
+    for k, v in design.weight.items():
+        if k != "total":
+            print(f"  {k:<16} {v:.6g} N")
+    print(
+        f"plain simulation: {design.status}, deployment time {design.deployment_time:.6g} s, "
+        f"min tension {design.min_tension:.6g} N, reaction load {design.reaction_load:.6g} N"
+    )
+    print("margins (>= 0: met):")
+    for name, margin in design.margins.items():
+        flag = (
+            "   VIOLATED"
+            if margin < 0
+            else ("   binding" if name in design.active else "")
+        )
+        print(f"  {name:<16} {margin:+.6g}{flag}")
+
+
+def _cmd_optimize(args, context) -> int:
+    case = context.load_case(args)
+    from ._optimizer import optimize_design
+
+    system = args.system or case.deployment.system
+    progress = _Progress(args.max_iterations)
+    try:
+        design = optimize_design(
+            case,
+            system=system,
+            max_iterations=args.max_iterations,
+            callback=lambda it: progress(system, it),
+        )
+    except ValueError as error:
+        raise context.BadInput(str(error)) from None
+    finally:
+        progress.close()
+    if args.plot:
+        from ._plot import plot_convergence
+
+        plot_convergence(design, args.plot)
+    if args.json:
+        print(json.dumps(_finite(design.to_json()), allow_nan=False))
+        return 0
+    print(f"case:      {case.name}")
+    _print_design(design)
+    if args.plot:
+        print(f"plot:      {args.plot}")
+    return 0
+
+
+def _cmd_trade(args, context) -> int:
+    case = context.load_case(args)
+    from ._trade import sweep, trade_study
+
+    progress = _Progress(args.max_iterations)
+    try:
+        study = trade_study(case, max_iterations=args.max_iterations, callback=progress)
+    except ValueError as error:
+        raise context.BadInput(str(error)) from None
+    finally:
+        progress.close()
+    sweeps = []
+    for name in args.sweep or []:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            desc=f"sweep {name}",
+            unit="point",
+            leave=False,
+            disable=None,
+            file=sys.stderr,
+        )
+        sweeps.append(
+            sweep(
+                case,
+                name,
+                max_iterations=args.max_iterations,
+                callback=lambda i, s: bar.update(1),
+            )
+        )
+        bar.close()
+    out = study.to_json()
+    if sweeps:
+        out["sweeps"] = {s.name: s.to_json() for s in sweeps}
+    if args.report:
+        _write_report(Path(args.report), study, sweeps, out)
+    if args.json:
+        print(json.dumps(_finite(out), allow_nan=False))
+        return 0
+    print(f"case: {case.name}\n")
+    print(study.table())
+    print()
+    for reason in study.reasons:
+        print(reason)
+    for s in sweeps:
+        print(f"\nsweep {s.name}: optimized weight (N) against {s.label}")
+        systems = list(s.weights)
+        print(
+            f"{'value':>12}  "
+            + "  ".join(f"{x:>10}" for x in systems)
+            + "  recommended"
+        )
+        for i, value in enumerate(s.values):
+            cells = [
+                f"{s.weights[x][i]:>10.4g}"
+                if s.feasible[x][i]
+                else f"{'infeasible':>10}"
+                for x in systems
+            ]
+            print(
+                f"{value:>12.4g}  " + "  ".join(cells) + f"  {s.recommended[i] or '-'}"
+            )
+    if args.report:
+        print(f"\nreport: {args.report}/trade.md, trade.json and figures")
+    return 0
+
+
+def _write_report(directory: Path, study, sweeps, out) -> None:
+    from ._plot import plot_convergence, plot_designs, plot_sweep, plot_weights
+
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "trade.json").write_text(
+        json.dumps(_finite(out), indent=2, allow_nan=False) + "\n"
+    )
+    markdown = study.markdown()
+    for s in sweeps:
+        markdown += f"\n## Sweep: {s.name}\n\n![{s.name}](sweep_{s.name}.png)\n"
+    markdown += "\n![designs](designs.png)\n\n![weights](weights.png)\n"
+    (directory / "trade.md").write_text(markdown)
+    plot_designs(study, directory / "designs.png")
+    plot_weights(study, directory / "weights.png")
+    for system, design in study.designs.items():
+        plot_convergence(design, directory / f"convergence_{system}.png")
+    for s in sweeps:
+        plot_sweep(s, directory / f"sweep_{s.name}.png")
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
 
 
 def _cmd_minimum(args, context) -> int:
@@ -50,7 +254,65 @@ def _cmd_minimum(args, context) -> int:
 
 
 def register(commands, context) -> None:
-    """Add ``minimum`` to the ``deployjax`` command line."""
+    """Add ``minimum``, ``optimize`` and ``trade`` to the ``deployjax`` command line."""
+    from ._trade import SWEEPS
+
+    optimize = commands.add_parser(
+        "optimize",
+        help="the lightest design of one system that meets every constraint",
+        description=(
+            "Gradient-based design (optax, augmented Lagrangian, gradients by forward "
+            "mode through the diffrax simulation) of one deployment system: minimize "
+            "hardware weight plus reaction-load structure "
+            "(optimize.structure_weight_per_reaction_load) over the system's design "
+            "variables (mortar ejection velocity; drogue drag area; rocket total "
+            "impulse and thrust; plus the case's [[optimize.variables]]) subject to "
+            "the case's [constraints]. The result is checked with the plain "
+            "simulation: a design reported feasible meets every constraint."
+        ),
+    )
+    context.add_case_arguments(optimize)
+    optimize.add_argument(
+        "--plot", metavar="FILE", help="write a convergence plot (PNG, PDF, SVG)"
+    )
+    optimize.add_argument(
+        "--max-iterations",
+        type=_positive_int,
+        default=400,
+        help="most iterations (default 400)",
+    )
+    optimize.set_defaults(func=lambda args: _cmd_optimize(args, context))
+
+    trade = commands.add_parser(
+        "trade",
+        help="optimize every system and recommend one (the report's SELECTION)",
+        description=(
+            "Trade study: every system the case has a table for is optimized as by "
+            "`deployjax optimize`; prints a table of design, weight breakdown, "
+            "reaction load, deployment time, minimum tension and margins, and "
+            "recommends the lightest feasible system with the reasons."
+        ),
+    )
+    context.add_case_arguments(trade)
+    trade.add_argument(
+        "--report",
+        metavar="DIR",
+        help="write trade.md, trade.json and figures into DIR",
+    )
+    trade.add_argument(
+        "--sweep",
+        action="append",
+        choices=list(SWEEPS),
+        help="also sweep a parameter (repeatable)",
+    )
+    trade.add_argument(
+        "--max-iterations",
+        type=_positive_int,
+        default=400,
+        help="most iterations per system (default 400)",
+    )
+    trade.set_defaults(func=lambda args: _cmd_trade(args, context))
+
     minimum = commands.add_parser(
         "minimum",
         help="the smallest value of a design variable that meets every constraint",

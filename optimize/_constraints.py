@@ -1,9 +1,18 @@
 """The design constraints of a deployment system, as margins (>= 0: satisfied)."""
 
+import diffrax
 import jax
 import jax.numpy as jnp
 
-from deployjax import Case, Status, reaction_load, simulate_case
+from deployjax import (
+    REVERSE_MODE,
+    Case,
+    DeploymentResult,
+    Status,
+    reaction_load,
+    simulate,
+    simulate_case,
+)
 
 #: The constraints, in the order they are reported.
 CONSTRAINTS: tuple[str, ...] = (
@@ -13,8 +22,33 @@ CONSTRAINTS: tuple[str, ...] = (
     "reaction_load",
 )
 
+#: The unit of each margin.
+MARGIN_UNITS: dict[str, str] = {
+    "min_tension": "N",
+    "full_stretch": "m/s (m when short of full stretch)",
+    "deployment_time": "s",
+    "reaction_load": "N",
+}
 
-def constraint_margins(case: Case) -> dict[str, jax.Array]:
+
+def margins_from_result(case: Case, result: DeploymentResult) -> dict[str, jax.Array]:
+    """The margins of :func:`constraint_margins` from a simulation of ``case``."""
+    constraints = case.constraints
+    reached = result.status == Status.full_stretch
+    total_length = case.parachute.total_length
+    return {
+        "min_tension": result.min_tension - constraints.min_tension,
+        "full_stretch": jnp.where(
+            reached, result.rate_at_end, result.deployed_length - total_length
+        ),
+        "deployment_time": constraints.max_deployment_time - result.deployment_time,
+        "reaction_load": constraints.max_reaction_load - reaction_load(case),
+    }
+
+
+def constraint_margins(
+    case: Case, *, adjoint: diffrax.AbstractAdjoint = REVERSE_MODE
+) -> dict[str, jax.Array]:
     """Margins of the case's ``[constraints]`` for its ``deployment.system``.
 
     Each margin is >= 0 when its constraint holds, and continuous in the design
@@ -30,16 +64,17 @@ def constraint_margins(case: Case) -> dict[str, jax.Array]:
       stretch (s).
     * ``reaction_load``: ``constraints.max_reaction_load`` - the peak reaction load
       on the vehicle, eq. (9) (N).
+
+    Not jitted (see :func:`exact_margins`); ``adjoint`` as for
+    :func:`deployjax.simulate_case` (``deployjax.FORWARD_MODE`` for ``jax.jacfwd``).
     """
-    result = simulate_case(case, save_series=False)
-    constraints = case.constraints
-    reached = result.status == Status.full_stretch
-    total_length = case.parachute.total_length
-    return {
-        "min_tension": result.min_tension - constraints.min_tension,
-        "full_stretch": jnp.where(
-            reached, result.rate_at_end, result.deployed_length - total_length
-        ),
-        "deployment_time": constraints.max_deployment_time - result.deployment_time,
-        "reaction_load": constraints.max_reaction_load - reaction_load(case),
-    }
+    result = simulate_case(case, save_series=False, adjoint=adjoint)
+    return margins_from_result(case, result)
+
+
+def exact_margins(case: Case) -> dict[str, float]:
+    """:func:`constraint_margins` from the plain jitted :func:`deployjax.simulate`
+    (compiled once per case structure, shared with every other caller): the check
+    every reported design passes."""
+    margins = margins_from_result(case, simulate(case, save_series=False))
+    return {name: float(margins[name]) for name in CONSTRAINTS}

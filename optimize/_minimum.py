@@ -28,13 +28,14 @@ from deployjax import (
 from deployjax._sensitivity import result_jacobian
 from deployjax._simulate import canonical_case
 
-from ._constraints import CONSTRAINTS, constraint_margins
+from ._constraints import CONSTRAINTS, exact_margins
+from ._variables import SYSTEM_VARIABLES, design_variables
 
-#: Each system's main design variable and the bounds searched by default.
+#: Each system's main design variable and the bounds searched by default (the first
+#: of :data:`optimize.SYSTEM_VARIABLES`).
 DESIGN_VARIABLES: dict[str, tuple[str, tuple[float, float]]] = {
-    "mortar": ("mortar.ejection_velocity", (1.0, 200.0)),
-    "drogue": ("drogue.drag_area", (0.01, 100.0)),
-    "rocket": ("rocket.total_impulse", (10.0, 1.0e5)),
+    system: (path, (low, high))
+    for system, ((path, low, high), *_) in SYSTEM_VARIABLES.items()
 }
 
 
@@ -87,9 +88,6 @@ class MinimumDesign:
         }
 
 
-_margins_jit = eqx.filter_jit(constraint_margins)
-
-
 def _margin_gradient(case: Case, binding: str) -> dict[str, float]:
     """d margin / d parameter of one constraint, by path.
 
@@ -133,8 +131,7 @@ class _Evaluator:
     def __call__(self, value: float) -> dict[str, float]:
         if value not in self.cache:
             case = canonical_case(set_parameter(self.case, self.variable, value))
-            margins = _margins_jit(case)
-            self.cache[value] = {c: float(margins[c]) for c in CONSTRAINTS}
+            self.cache[value] = exact_margins(case)
         return self.cache[value]
 
 
@@ -200,8 +197,14 @@ def minimum_design(
     if system is not None:
         case = case.with_system(system)
     system = case.deployment.system
-    default_variable, default_bounds = DESIGN_VARIABLES[system]
-    variable = variable or default_variable
+    if variable is None:
+        main = design_variables(case, system)[0]  # the case may override its bounds
+        variable, default_bounds = main.parameter, (float(main.low), float(main.high))
+    else:
+        default_bounds = DESIGN_VARIABLES[system][1]
+        for v in case.optimize.variables:
+            if v.parameter == variable:
+                default_bounds = (float(v.low), float(v.high))
     low, high = bounds or default_bounds
     if not (0 < low < high and math.isfinite(high)):
         raise ValueError(f"bounds must satisfy 0 < low < high, got {(low, high)}")

@@ -1,0 +1,309 @@
+"""The trade study: every system designed for the same case, and one recommended,
+as the report's SELECTION and Discussion sections reason; and sweeps that show the
+report's general rules as curves."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from deployjax import SYSTEMS, Case, get_parameter, set_parameters
+
+from ._constraints import CONSTRAINTS, MARGIN_UNITS
+from ._optimizer import Iteration, OptimizedDesign, optimize_design
+
+#: The sweeps of ``deployjax trade --sweep``: name -> (axis label, default factors of
+#: the case's own value).
+SWEEPS: dict[str, tuple[str, tuple[float, ...]]] = {
+    "ballistic-coefficient": (
+        "vehicle ballistic coefficient m / (C_D A) (kg/m^2)",
+        (0.33, 0.5, 0.7, 1.0, 1.4, 2.0, 3.0),
+    ),
+    "deployment-time": (
+        "allowed deployment time max_deployment_time (s)",
+        (0.5, 0.7, 1.0, 1.4, 2.0, 3.0),
+    ),
+}
+
+
+def _systems(case: Case, systems: Sequence[str] | None) -> tuple[str, ...]:
+    if systems is None:
+        return tuple(s for s in SYSTEMS if getattr(case, s) is not None)
+    for system in systems:
+        if system not in SYSTEMS:
+            raise ValueError(
+                f"unknown system {system!r}; systems: {', '.join(SYSTEMS)}"
+            )
+        if getattr(case, system) is None:
+            raise ValueError(f"the case has no [{system}] table")
+    return tuple(systems)
+
+
+def _describe_violations(design: OptimizedDesign) -> str:
+    return ", ".join(
+        f"{c} by {-design.margins[c]:.4g} {MARGIN_UNITS[c].split(' ')[0]}"
+        for c in design.violated
+    )
+
+
+def recommend(designs: dict[str, OptimizedDesign]) -> tuple[str | None, list[str]]:
+    """The recommended system (the lightest feasible one) and the reasons, one
+    sentence per system, in the report's terms."""
+    feasible = {s: d for s, d in designs.items() if d.feasible}
+    reasons = []
+    ranked = sorted(feasible, key=lambda s: feasible[s].objective)
+    chosen = ranked[0] if ranked else None
+    for system, design in designs.items():
+        if not design.feasible:
+            reasons.append(
+                f"{system}: infeasible within the design bounds ({_describe_violations(design)} "
+                f"at the best design found)"
+            )
+            continue
+        binding = ", ".join(design.active) or "no constraint (a bound)"
+        text = (
+            f"{system}: {design.objective:.4g} N "
+            f"(hardware {design.objective - design.weight['structure']:.4g} N, "
+            f"reaction-load structure {design.weight['structure']:.4g} N; "
+            f"binding: {binding}; deployment time {design.deployment_time:.3g} s)"
+        )
+        if design.at_bounds:
+            text += f"; at a bound: {', '.join(design.at_bounds)}"
+        reasons.append(text)
+    if chosen is None:
+        reasons.insert(0, "no system meets every constraint within its design bounds")
+    else:
+        line = f"recommended: {chosen}, the lightest system that meets every constraint"
+        if len(ranked) > 1:
+            second = ranked[1]
+            saving = feasible[second].objective - feasible[chosen].objective
+            line += f" ({saving:.4g} N lighter than {second})"
+        reasons.insert(0, line)
+    return chosen, reasons
+
+
+@dataclasses.dataclass(frozen=True)
+class TradeStudy:
+    """Every system's optimized design and the recommendation.
+
+    Attributes:
+        case_name: the case's name.
+        designs: system -> :class:`OptimizedDesign`.
+        recommended: the lightest feasible system, ``None`` if none is feasible.
+        reasons: the recommendation, then one sentence per system.
+    """
+
+    case_name: str
+    designs: dict[str, OptimizedDesign]
+    recommended: str | None
+    reasons: list[str]
+
+    def to_json(self) -> dict:
+        """The ``deployjax trade --json`` object."""
+        return {
+            "case": self.case_name,
+            "systems": {s: d.to_json() for s, d in self.designs.items()},
+            "recommended": self.recommended,
+            "reasons": self.reasons,
+        }
+
+    def rows(self) -> list[tuple[str, list[str]]]:
+        """The table: (row label, one cell per system)."""
+        designs = list(self.designs.values())
+        rows = [
+            (
+                "design",
+                [
+                    "; ".join(f"{p} = {v:.5g}" for p, v in d.design.items())
+                    for d in designs
+                ],
+            ),
+            ("feasible", ["yes" if d.feasible else "NO" for d in designs]),
+            ("total weight (N)", [f"{d.objective:.4g}" for d in designs]),
+        ]
+        components = sorted({k for d in designs for k in d.weight if k != "total"})
+        for k in components:
+            rows.append(
+                (
+                    f"  {k} (N)",
+                    [f"{d.weight[k]:.4g}" if k in d.weight else "" for d in designs],
+                )
+            )
+        rows += [
+            ("reaction load (N)", [f"{d.reaction_load:.4g}" for d in designs]),
+            ("deployment time (s)", [f"{d.deployment_time:.4g}" for d in designs]),
+            ("minimum tension (N)", [f"{d.min_tension:.4g}" for d in designs]),
+            ("status", [d.status for d in designs]),
+        ]
+        for c in CONSTRAINTS:
+            rows.append((f"margin {c}", [f"{d.margins[c]:+.4g}" for d in designs]))
+        rows.append(("binding", [", ".join(d.active) or "-" for d in designs]))
+        return rows
+
+    def table(self) -> str:
+        """The table as aligned text."""
+        rows = [("", list(self.designs)), *self.rows()]
+        width = max(len(label) for label, _ in rows)
+        cells = [max(len(row[1][i]) for row in rows) for i in range(len(self.designs))]
+        return "\n".join(
+            f"{label:<{width}}  "
+            + "  ".join(f"{c:>{w}}" for c, w in zip(row, cells, strict=True))
+            for label, row in rows
+        )
+
+    def markdown(self) -> str:
+        """The table and the reasons as Markdown."""
+        lines = [f"# Trade study: {self.case_name}", ""]
+        lines.append("| | " + " | ".join(self.designs) + " |")
+        lines.append("|---" * (len(self.designs) + 1) + "|")
+        lines += [
+            f"| {label.strip()} | " + " | ".join(row) + " |"
+            for label, row in self.rows()
+        ]
+        lines += ["", "## Recommendation", ""] + [f"- {r}" for r in self.reasons]
+        return "\n".join(lines) + "\n"
+
+
+def trade_study(
+    case: Case,
+    *,
+    systems: Sequence[str] | None = None,
+    callback: Callable[[str, Iteration], None] | None = None,
+    starts: dict[str, dict[str, float]] | None = None,
+    **options,
+) -> TradeStudy:
+    """Optimize every system of the case (those with a table, or ``systems``) with
+    :func:`optimize_design` and recommend the lightest feasible one.
+
+    Args:
+        case: the case.
+        systems: the systems to compare (default: every system the case has a table
+            for).
+        callback: called with (system, :class:`Iteration`) at every iteration.
+        starts: optional starting designs by system (as ``optimize_design``'s
+            ``start``).
+        **options: passed to :func:`optimize_design`.
+    """
+    designs = {}
+    for system in _systems(case, systems):
+        step = None if callback is None else (lambda it, s=system: callback(s, it))
+        designs[system] = optimize_design(
+            case,
+            system=system,
+            start=(starts or {}).get(system),
+            callback=step,
+            **options,
+        )
+    chosen, reasons = recommend(designs)
+    return TradeStudy(case.name, designs, chosen, reasons)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """System weights against one case parameter.
+
+    Attributes:
+        name: the sweep (a key of :data:`SWEEPS`).
+        label: the axis label.
+        values: the swept values.
+        weights: system -> optimized weight at each value (N; NaN where infeasible).
+        feasible: system -> whether the design at each value is feasible.
+        recommended: the recommended system at each value (``None``: none feasible).
+        studies: the trade study at each value.
+    """
+
+    name: str
+    label: str
+    values: list[float]
+    weights: dict[str, list[float]]
+    feasible: dict[str, list[bool]]
+    recommended: list[str | None]
+    studies: list[TradeStudy] = dataclasses.field(repr=False)
+
+    def to_json(self) -> dict:
+        return {
+            "sweep": self.name,
+            "label": self.label,
+            "values": self.values,
+            "weights": {
+                s: [None if np.isnan(w) else w for w in ws]
+                for s, ws in self.weights.items()
+            },
+            "feasible": self.feasible,
+            "recommended": self.recommended,
+        }
+
+
+def _swept_case(case: Case, name: str, value: float) -> Case:
+    if name == "ballistic-coefficient":
+        # B = m / (C_D A): the vehicle's mass at its own drag area.
+        drag_area = float(get_parameter(case, "vehicle.drag_area"))
+        return set_parameters(case, {"vehicle.mass": value * drag_area})
+    return set_parameters(case, {"constraints.max_deployment_time": value})
+
+
+def _case_value(case: Case, name: str) -> float:
+    if name == "ballistic-coefficient":
+        return float(case.vehicle.mass / case.vehicle.drag_area)
+    return float(case.constraints.max_deployment_time)
+
+
+def sweep(
+    case: Case,
+    name: str,
+    values: Sequence[float] | None = None,
+    *,
+    systems: Sequence[str] | None = None,
+    callback: Callable[[int, TradeStudy], None] | None = None,
+    **options,
+) -> Sweep:
+    """A trade study at each value of a swept parameter.
+
+    Args:
+        case: the case.
+        name: ``"ballistic-coefficient"`` (the vehicle's m / (C_D A), varied through
+            ``vehicle.mass``) or ``"deployment-time"`` (``constraints.max_deployment_time``).
+        values: the values (default: :data:`SWEEPS` factors of the case's own value).
+        systems: as for :func:`trade_study`.
+        callback: called with (index, trade study) after each value.
+        **options: passed to :func:`optimize_design`.
+
+    Each value starts from the previous value's designs (a warm start); the compiled
+    functions are reused, so a sweep costs only iterations.
+    """
+    if name not in SWEEPS:
+        raise ValueError(f"unknown sweep {name!r}; sweeps: {', '.join(SWEEPS)}")
+    label, factors = SWEEPS[name]
+    if values is None:
+        values = [factor * _case_value(case, name) for factor in factors]
+    values = [float(v) for v in values]
+    if not values or any(not v > 0 for v in values):
+        raise ValueError(f"sweep values must be > 0, got {values}")
+    studies: list[TradeStudy] = []
+    starts = None
+    for i, value in enumerate(values):
+        study = trade_study(
+            _swept_case(case, name, value), systems=systems, starts=starts, **options
+        )
+        starts = {s: d.design for s, d in study.designs.items() if d.feasible}
+        studies.append(study)
+        if callback is not None:
+            callback(i, study)
+    chosen = list(studies[0].designs)
+    return Sweep(
+        name,
+        label,
+        values,
+        {
+            s: [
+                st.designs[s].objective if st.designs[s].feasible else float("nan")
+                for st in studies
+            ]
+            for s in chosen
+        },
+        {s: [st.designs[s].feasible for st in studies] for s in chosen},
+        [st.recommended for st in studies],
+        studies,
+    )
