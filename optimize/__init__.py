@@ -24,3 +24,7 @@ from ._trade import sweep as sweep
 from ._trade import trade_study as trade_study
 from ._variables import SYSTEM_VARIABLES as SYSTEM_VARIABLES
 from ._variables import design_variables as design_variables
+from ._plot import plot_convergence as plot_convergence
+from ._plot import plot_designs as plot_designs
+from ._plot import plot_sweep as plot_sweep
+from ._plot import plot_weights as plot_weights

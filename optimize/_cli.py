@@ -145,7 +145,7 @@ def _cmd_trade(args, context) -> int:
                 case,
                 name,
                 max_iterations=args.max_iterations,
-                callback=lambda i, s: bar.update(1),
+                callback=lambda i, s, bar=bar: bar.update(1),
             )
         )
         bar.close()

@@ -60,6 +60,8 @@ from ._variables import design_variables
 _POLISH_TARGET = 1e-8
 #: Scaled margin below which a constraint counts as active.
 _ACTIVE = 1e-4
+#: Most multiplier updates (the iteration budget usually ends the run first).
+_MAX_OUTER = 60
 
 
 def _design_values(z, lows, highs, log):
@@ -342,13 +344,20 @@ def optimize_design(
         return value, df / objective_scale - shifted @ dg
 
     last_violation, last_objective = math.inf, math.inf
-    while len(history) < max_iterations:
+    still = 0  # consecutive inner solves that did not move
+    for _ in range(_MAX_OUTER):
+        if problem.evaluations >= max_iterations or still >= 3:
+            break
         # Inner problem: projected L-BFGS (optax) with Armijo backtracking.
+        start_of_inner = np.array(z)
         value, gradient = lagrangian(f, g, df, dg)
         state = _LBFGS.init(jnp.asarray(z))
         for _ in range(max_iterations):
             projected = z - np.clip(z - gradient, 0.0, 1.0)
-            if np.max(np.abs(projected)) < tolerance or len(history) >= max_iterations:
+            if (
+                np.max(np.abs(projected)) < tolerance
+                or problem.evaluations >= max_iterations
+            ):
                 break
             direction, new_state = _lbfgs_direction(
                 jnp.asarray(gradient), state, jnp.asarray(z)
@@ -360,7 +369,7 @@ def optimize_design(
             if size > max_step:
                 direction *= max_step / size
             step, accepted = 1.0, None
-            while step > 1e-10 and len(history) < max_iterations:
+            while step > 1e-10 and problem.evaluations < max_iterations:
                 trial = np.clip(z + step * direction, 0.0, 1.0)
                 ok, *outputs = evaluate(trial)
                 if ok:
@@ -376,6 +385,7 @@ def optimize_design(
             state = new_state
             if moved < 1e-12:
                 break
+        still = still + 1 if np.array_equal(z, start_of_inner) else 0
         # Outer update: multipliers, and a larger penalty if the violation stalls.
         violation = float(np.max(np.maximum(0.0, -g), initial=0.0))
         multipliers = np.maximum(0.0, multipliers - penalty * g)

@@ -1,0 +1,308 @@
+"""The optax design optimizer (optimize.optimize_design) and the trade study:
+reported designs checked with the plain simulation and the independent scipy
+reference model, agreement with the exact minimum designs, gradients of the
+objective and of the margins against finite differences, infeasible problems, bad
+starts, extra design variables, and the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+from reference import reference_simulate
+
+import deployjax as dj
+from deployjax._cli import main
+from optimize import (
+    CONSTRAINTS,
+    design_variables,
+    exact_margins,
+    minimum_design,
+    objective,
+    optimize_design,
+    trade_study,
+    weight_breakdown,
+)
+from optimize._optimizer import _Problem
+
+SYSTEMS = ("mortar", "drogue", "rocket")
+
+
+@pytest.fixture
+def strong_dict(default_dict):
+    """The default case with a vehicle that takes a mortar's reaction load, so that
+    every system has a feasible design."""
+    default_dict["constraints"]["max_reaction_load"] = 60000.0
+    return default_dict
+
+
+def _single_variable(case, system):
+    return design_variables(case, system)[:1]
+
+
+@pytest.fixture(scope="module")
+def single_designs():
+    """Each system optimized over its main variable alone (strong vehicle)."""
+    import tomllib
+
+    from conftest import DEFAULT_CASE
+
+    d = tomllib.loads(DEFAULT_CASE.read_text())
+    d["constraints"]["max_reaction_load"] = 60000.0
+    case = dj.case_from_dict(d)
+    return d, {
+        s: optimize_design(case, system=s, variables=_single_variable(case, s))
+        for s in SYSTEMS
+    }
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_agrees_with_exact_minimum(single_designs, system):
+    d, designs = single_designs
+    design = designs[system]
+    exact = minimum_design(dj.case_from_dict(d), system=system, sensitivities=False)
+    assert design.feasible and exact.feasible
+    (value,) = design.design.values()
+    assert value == pytest.approx(exact.value, rel=5e-3)
+    assert exact.binding in design.active
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_reported_design_is_feasible_in_the_reference_model(single_designs, system):
+    # Feasibility is checked by an independently written scipy integration of the
+    # report's equations, not only by the simulation the optimizer used.
+    d, designs = single_designs
+    design = designs[system]
+    for path, value in design.design.items():
+        table, key = path.split(".")
+        d[table][key] = value
+    ref = reference_simulate(d, system)
+    limits = d["constraints"]
+    assert ref["status"] == "full_stretch"
+    assert ref["min_tension"] >= limits["min_tension"] - 1e-4
+    assert ref["deployment_time"] <= limits["max_deployment_time"] + 1e-7
+    assert all(m >= 0 for m in exact_margins(design.case).values())
+    # The objective is the weight breakdown's total, at the reported design.
+    assert design.objective == pytest.approx(float(objective(design.case)))
+
+
+def test_two_variable_rocket_is_no_heavier_than_one(strong_dict, single_designs):
+    _, designs = single_designs
+    case = dj.case_from_dict(strong_dict)
+    both = optimize_design(case, system="rocket")
+    assert set(both.design) == {"rocket.total_impulse", "rocket.thrust"}
+    assert both.feasible
+    assert all(m >= 0 for m in exact_margins(both.case).values())
+    assert both.objective <= designs["rocket"].objective * (1 + 1e-6)
+    # The thrust is used: the optimum moved it from the case's 3000 N.
+    assert both.design["rocket.thrust"] != pytest.approx(3000.0, rel=1e-3)
+
+
+def test_extra_design_variable_from_the_case(strong_dict, single_designs):
+    # Freeing the lines' pressure parameter K (vent holes, as the report suggests)
+    # can only lower the mortar's weight, and the result stays within its bounds.
+    _, designs = single_designs
+    strong_dict["optimize"]["variables"] = [
+        {
+            "parameter": "parachute.sections[0].pressure_parameter",
+            "low": 0.01,
+            "high": 0.05,
+        }
+    ]
+    case = dj.case_from_dict(strong_dict)
+    assert [v.parameter for v in design_variables(case, "mortar")] == [
+        "mortar.ejection_velocity",
+        "parachute.sections[0].pressure_parameter",
+    ]
+    assert [v.parameter for v in design_variables(case, "rocket")][:2] == [
+        "rocket.total_impulse",
+        "rocket.thrust",
+    ]
+    design = optimize_design(case, system="mortar")
+    assert design.feasible
+    assert all(m >= 0 for m in exact_margins(design.case).values())
+    k = design.design["parachute.sections[0].pressure_parameter"]
+    assert 0.01 <= k <= 0.05
+    assert design.objective <= designs["mortar"].objective * (1 + 1e-6)
+
+
+def test_infeasible_problem_is_reported(default_dict):
+    # Default vehicle: T_V >= 0 needs 38.9 m/s, whose eq. (9) load exceeds 20 kN.
+    case = dj.case_from_dict(default_dict)
+    design = optimize_design(case, system="mortar", max_iterations=150)
+    assert not design.feasible
+    assert "reaction_load" in design.violated
+    margins = exact_margins(design.case)
+    assert margins == pytest.approx(design.margins)
+    assert all((margins[c] < 0) == (c in design.violated) for c in CONSTRAINTS)
+    assert design.to_json()["feasible"] is False
+
+
+@pytest.mark.parametrize(
+    ("system", "start", "bad_status"),
+    [
+        ("mortar", {"mortar.ejection_velocity": 2.0}, "stall"),
+        ("drogue", {"drogue.drag_area": 0.02}, "stall"),
+    ],
+)
+def test_bad_start_still_finds_a_feasible_design(
+    strong_dict, system, start, bad_status
+):
+    case = dj.case_from_dict(strong_dict)
+    start_case = dj.set_parameters(case.with_system(system), start)
+    assert dj.status_name(dj.simulate(start_case).status) == bad_status
+    design = optimize_design(case, system=system, start=start)
+    assert design.history[0].status == bad_status
+    assert design.feasible
+    assert all(m >= 0 for m in exact_margins(design.case).values())
+    exact = minimum_design(case, system=system, sensitivities=False)
+    (value,) = design.design.values()
+    assert value == pytest.approx(exact.value, rel=5e-3)
+
+
+def test_infeasible_within_bounds(strong_dict):
+    # A drogue no larger than 0.5 m^2 cannot reach full stretch in 2 s.
+    strong_dict["optimize"]["variables"] = [
+        {"parameter": "drogue.drag_area", "low": 0.05, "high": 0.5}
+    ]
+    design = optimize_design(dj.case_from_dict(strong_dict), system="drogue")
+    assert not design.feasible and design.violated
+    assert design.design["drogue.drag_area"] <= 0.5
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_objective_gradient_matches_finite_differences(default_dict, system):
+    import jax
+
+    from deployjax._simulate import canonical_case
+
+    case = canonical_case(dj.case_from_dict(default_dict).with_system(system))
+    gradient = dj.gradient_by_path(jax.grad(objective)(case), case)
+    for path in [v.parameter for v in design_variables(case, system)] + [
+        "parachute.sections[1].mass",
+        "optimize.structure_weight_per_reaction_load",
+    ]:
+        value = float(dj.get_parameter(case, path))
+        h = 1e-6 * abs(value)
+        up = float(objective(dj.set_parameter(case, path, value + h)))
+        down = float(objective(dj.set_parameter(case, path, value - h)))
+        assert gradient[path] == pytest.approx(
+            (up - down) / (2 * h), rel=1e-6, abs=1e-9
+        )
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_margin_gradients_match_finite_differences(strong_dict, system):
+    # The optimizer's forward-mode Jacobian of the objective and the margins in its
+    # normalised coordinates, against central differences of the plain simulation.
+    case = dj.case_from_dict(strong_dict).with_system(system)
+    problem = _Problem(case, design_variables(case, system))
+    z = problem.coordinates([float(dj.get_parameter(case, p)) for p in problem.paths])
+    f, g, df, dg, _ = problem.evaluate(z)
+    h = 1e-5
+    for i in range(len(z)):
+        up, down = np.array(z), np.array(z)
+        up[i] += h
+        down[i] -= h
+        m_up, m_down = problem.verify(up), problem.verify(down)
+        for j, c in enumerate(CONSTRAINTS):
+            fd = (m_up[c] - m_down[c]) / (2 * h)
+            assert dg[j, i] == pytest.approx(fd, rel=1e-4, abs=1e-6 * problem.scales[j])
+        f_up = float(objective(problem.designed_case(up)))
+        f_down = float(objective(problem.designed_case(down)))
+        assert df[i] == pytest.approx((f_up - f_down) / (2 * h), rel=1e-6, abs=1e-9)
+
+
+def test_trade_study_recommends_the_lightest_feasible(single_designs, default_dict):
+    study = trade_study(dj.case_from_dict(default_dict), max_iterations=200)
+    assert set(study.designs) == set(SYSTEMS)
+    feasible = {s: d.objective for s, d in study.designs.items() if d.feasible}
+    assert study.recommended == min(feasible, key=feasible.get)
+    assert not study.designs["mortar"].feasible  # eq. (9) load > 20 kN
+    assert study.reasons[0].startswith(f"recommended: {study.recommended}")
+    assert any(
+        "mortar: infeasible" in r and "reaction_load" in r for r in study.reasons
+    )
+    breakdown = study.designs["drogue"].weight
+    assert breakdown["total"] == pytest.approx(
+        sum(v for k, v in breakdown.items() if k != "total")
+    )
+    assert weight_breakdown(study.designs["drogue"].case)["structure"] > 0
+
+
+def test_optimize_cli_json(capsys, tmp_path):
+    plot = tmp_path / "convergence.png"
+    assert main(["optimize", "--system", "drogue", "--json", "--plot", str(plot)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= {
+        "system",
+        "design",
+        "weight",
+        "objective",
+        "feasible",
+        "constraints",
+        "iterations",
+    }
+    assert set(out["weight"]) == {"total", "breakdown"}
+    assert set(out["constraints"]) == {
+        "status",
+        "min_tension",
+        "deployment_time",
+        "reaction_load",
+    }
+    assert out["system"] == "drogue" and out["feasible"] is True
+    assert list(out["design"]) == ["drogue.drag_area"]
+    assert plot.stat().st_size > 10_000
+
+
+def test_trade_cli_json_and_report(capsys, tmp_path, default_dict):
+    # A case with the drogue only keeps this quick; the full study is tested above.
+    import tomllib
+
+    text = dj.default_case_text()
+    d = tomllib.loads(text)
+    del d["mortar"], d["rocket"]
+    d["deployment"]["system"] = "drogue"
+    path = tmp_path / "drogue.toml"
+    dj.save_case(dj.case_from_dict(d), path)
+    report = tmp_path / "report"
+    args = [
+        "trade",
+        str(path),
+        "--json",
+        "--report",
+        str(report),
+        "--sweep",
+        "deployment-time",
+    ]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= {"systems", "recommended", "reasons", "sweeps"}
+    assert out["recommended"] == "drogue"
+    sweep = out["sweeps"]["deployment-time"]
+    assert len(sweep["values"]) == len(sweep["weights"]["drogue"])
+    # A longer allowed deployment time never makes the drogue heavier.
+    weights = [w for w in sweep["weights"]["drogue"] if w is not None]
+    assert all(b <= a * (1 + 1e-6) for a, b in zip(weights, weights[1:]))
+    for name in (
+        "trade.md",
+        "trade.json",
+        "designs.png",
+        "weights.png",
+        "sweep_deployment-time.png",
+    ):
+        assert (report / name).stat().st_size > 100
+    assert "drogue" in (report / "trade.md").read_text()
+
+
+def test_cli_bad_input_exits_2(capsys, tmp_path):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["optimize", "--max-iterations", "0"])
+    assert exit_info.value.code == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        dj.default_case_text()
+        + '\n[[optimize.variables]]\nparameter = "vehicle.mas"\nlow = 1.0\nhigh = 2.0\n'
+    )
+    assert main(["optimize", str(bad), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "optimize.variables[0].parameter" in err and "vehicle.mass" in err
