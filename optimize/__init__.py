@@ -17,6 +17,10 @@ from ._objective import weight_breakdown as weight_breakdown
 from ._optimizer import Iteration as Iteration
 from ._optimizer import OptimizedDesign as OptimizedDesign
 from ._optimizer import optimize_design as optimize_design
+from ._plot import plot_convergence as plot_convergence
+from ._plot import plot_designs as plot_designs
+from ._plot import plot_sweep as plot_sweep
+from ._plot import plot_weights as plot_weights
 from ._trade import SWEEPS as SWEEPS
 from ._trade import Sweep as Sweep
 from ._trade import TradeStudy as TradeStudy
@@ -24,7 +28,3 @@ from ._trade import sweep as sweep
 from ._trade import trade_study as trade_study
 from ._variables import SYSTEM_VARIABLES as SYSTEM_VARIABLES
 from ._variables import design_variables as design_variables
-from ._plot import plot_convergence as plot_convergence
-from ._plot import plot_designs as plot_designs
-from ._plot import plot_sweep as plot_sweep
-from ._plot import plot_weights as plot_weights

@@ -44,7 +44,9 @@ from deployjax import (
     STANDARD_GRAVITY,
     Case,
     DesignVariable,
+    OptimizeSettings,
     get_parameter,
+    reaction_load,
     set_parameters,
     simulate,
     simulate_case,
@@ -195,7 +197,12 @@ class _Problem:
     """The design problem in normalised coordinates (host side)."""
 
     def __init__(self, case: Case, variables: tuple[DesignVariable, ...]):
-        self.case = canonical_case(case)
+        self.original = case
+        # The [[optimize.variables]] entries are static structure of the case: drop
+        # them from what the compiled functions see, so that a case's extra variables
+        # do not recompile the simulation (the design is set by path below).
+        settings = OptimizeSettings(case.optimize.structure_weight_per_reaction_load)
+        self.case = canonical_case(eqx.tree_at(lambda c: c.optimize, case, settings))
         self.paths = tuple(v.parameter for v in variables)
         self.lows = np.array([float(v.low) for v in variables])
         self.highs = np.array([float(v.high) for v in variables])
@@ -461,10 +468,8 @@ def _bisect_to_feasible(
 
 
 def _result(problem: _Problem, system: str, z, margins, history) -> OptimizedDesign:
-    case = problem.designed_case(z)
+    case = problem.designed_case(z)  # what the compiled functions see
     result = simulate(case, save_series=False)
-    from deployjax import reaction_load
-
     weight = {k: float(v) for k, v in weight_breakdown(case).items()}
     scaled = {
         c: margins[c] / s for c, s in zip(CONSTRAINTS, problem.scales, strict=True)
@@ -496,5 +501,5 @@ def _result(problem: _Problem, system: str, z, margins, history) -> OptimizedDes
         at_bounds=at_bounds,
         iterations=len(history),
         history=tuple(history),
-        case=case,
+        case=canonical_case(set_parameters(problem.original, problem.design(z))),
     )

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import deployjax  # noqa: F401  (enables float64)
+import deployjax as dj
 from deployjax._atmosphere import (
     ATMOSPHERES,
     ConstantAtmosphere,
@@ -837,3 +838,107 @@ def test_not_utf8(tmp_path):
     path.write_bytes(DEFAULT_TEXT.replace("canopy", "canopée").encode("latin-1"))
     with pytest.raises(CaseError, match="UTF-8"):
         load_case(path)
+
+
+# --------------------------------------------------------------------------------------
+# The [optimize] table.
+# --------------------------------------------------------------------------------------
+
+
+def _with_variables(default_dict, *variables, **settings):
+    default_dict["optimize"] = {**settings, "variables": list(variables)}
+    return default_dict
+
+
+def test_optimize_table_round_trip(default_dict, tmp_path):
+    d = _with_variables(
+        default_dict,
+        {
+            "parameter": "parachute.sections[0].pressure_parameter",
+            "low": 0.01,
+            "high": 0.2,
+        },
+        structure_weight_per_reaction_load=0.002,
+    )
+    case = dj.case_from_dict(d)
+    assert float(case.optimize.structure_weight_per_reaction_load) == 0.002
+    (variable,) = case.optimize.variables
+    assert variable.parameter == "parachute.sections[0].pressure_parameter"
+    assert (float(variable.low), float(variable.high)) == (0.01, 0.2)
+    path = tmp_path / "case.toml"
+    dj.save_case(case, path)
+    again = dj.load_case(path)
+    assert again.optimize.variables[0].parameter == variable.parameter
+    assert float(again.optimize.variables[0].high) == 0.2
+    # Absent table: the documented default allowance and no extra variables.
+    del default_dict["optimize"]
+    plain = dj.case_from_dict(default_dict)
+    assert float(plain.optimize.structure_weight_per_reaction_load) == pytest.approx(
+        dj.DEFAULT_STRUCTURE_WEIGHT_PER_REACTION_LOAD
+    )
+    assert plain.optimize.variables == ()
+
+
+@pytest.mark.parametrize(
+    ("variable", "where", "words"),
+    [
+        (
+            {"parameter": "vehicle.mas", "low": 1, "high": 2},
+            "variables[0].parameter",
+            "vehicle.mass",
+        ),
+        (
+            {"parameter": "constraints.min_tension", "low": 1, "high": 2},
+            "variables[0].parameter",
+            "cannot be a design variable",
+        ),
+        (
+            {"parameter": "vehicle.mass", "low": 3, "high": 2},
+            "variables[0].high",
+            "must be > low",
+        ),
+        (
+            {"parameter": "vehicle.mass", "low": -3, "high": 2},
+            "variables[0].low",
+            "must be > 0",
+        ),
+        (
+            {"parameter": "bag.wake_factor", "low": 0.1, "high": 2.0},
+            "variables[0].high",
+            "in [0, 1.5]",
+        ),
+        (
+            {"parameter": "vehicle.mass", "low": 1},
+            "variables[0]",
+            "missing required key 'high'",
+        ),
+        (
+            {"parameter": "vehicle.mass", "low": 1, "high": 2, "step": 1},
+            "variables[0]",
+            "unknown key 'step'",
+        ),
+        (
+            {"parameter": "vehicle.mass", "low": True, "high": 2},
+            "variables[0].low",
+            "expected a number",
+        ),
+    ],
+)
+def test_optimize_variable_errors_name_the_key(default_dict, variable, where, words):
+    with pytest.raises(dj.CaseError) as error:
+        dj.case_from_dict(_with_variables(default_dict, variable))
+    assert str(error.value).startswith(f"optimize.{where}")
+    assert words in str(error.value)
+
+
+def test_optimize_duplicate_variable_and_bad_allowance(default_dict):
+    v = {"parameter": "vehicle.mass", "low": 100.0, "high": 2000.0}
+    with pytest.raises(
+        dj.CaseError, match=r"optimize.variables\[1\].parameter: duplicate"
+    ):
+        dj.case_from_dict(_with_variables(default_dict, v, dict(v)))
+    default_dict["optimize"] = {"structure_weight_per_reaction_load": -1.0}
+    with pytest.raises(
+        dj.CaseError, match="structure_weight_per_reaction_load: must be >= 0"
+    ):
+        dj.case_from_dict(default_dict)

@@ -160,3 +160,48 @@ def test_cli_minimum_text_and_bad_variable(capsys):
     )
     assert bad.returncode == 2 and "vehicle.mas" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def _check_ift(case, variable, paths, rel=1e-4):
+    design = minimum_design(case, variable=variable)
+    for path in paths:
+        p = float(dj.get_parameter(case, path))
+        step = 1e-4 * abs(p)
+        plus = minimum_design(
+            dj.set_parameter(case, path, p + step),
+            variable=variable,
+            sensitivities=False,
+        )
+        minus = minimum_design(
+            dj.set_parameter(case, path, p - step),
+            variable=variable,
+            sensitivities=False,
+        )
+        fd = (plus.value - minus.value) / (2 * step)
+        assert design.sensitivities[path] == pytest.approx(fd, rel=rel), path
+    return design
+
+
+def test_reaction_load_sensitivities_match_re_solved_minima(default_dict):
+    # The shortest mortar stroke whose eq. (9) load stays within the limit: the
+    # reaction_load branch of the implicit-function-theorem sensitivities.
+    default_dict["mortar"]["ejection_velocity"] = 45.0
+    case = dj.case_from_dict(default_dict)
+    design = _check_ift(
+        case,
+        "mortar.stroke",
+        ("mortar.ejection_velocity", "constraints.max_reaction_load", "bag.mass"),
+    )
+    assert design.binding == "reaction_load" and design.feasible
+
+
+def test_full_stretch_sensitivities_match_re_solved_minima(default_dict):
+    # With time to spare, the smallest drogue is the one that just reaches full
+    # stretch: the full_stretch branch.
+    default_dict["constraints"]["max_deployment_time"] = 19.0
+    default_dict["constraints"]["min_tension"] = -1.0e6
+    case = dj.case_from_dict(default_dict, system="drogue")
+    design = _check_ift(
+        case, "drogue.drag_area", ("vehicle.mass", "bag.wake_factor", "drogue.mass")
+    )
+    assert design.binding == "full_stretch"

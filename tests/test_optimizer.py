@@ -254,35 +254,23 @@ def test_optimize_cli_json(capsys, tmp_path):
     assert plot.stat().st_size > 10_000
 
 
-def test_trade_cli_json_and_report(capsys, tmp_path, default_dict):
-    # A case with the drogue only keeps this quick; the full study is tested above.
-    import tomllib
-
-    text = dj.default_case_text()
-    d = tomllib.loads(text)
-    del d["mortar"], d["rocket"]
-    d["deployment"]["system"] = "drogue"
-    path = tmp_path / "drogue.toml"
-    dj.save_case(dj.case_from_dict(d), path)
+def test_trade_cli_json_and_report(capsys, tmp_path):
     report = tmp_path / "report"
-    args = [
-        "trade",
-        str(path),
-        "--json",
-        "--report",
-        str(report),
-        "--sweep",
-        "deployment-time",
-    ]
-    assert main(args) == 0
+    args = ["trade", "--json", "--report", str(report), "--sweep", "deployment-time"]
+    assert main([*args, "--max-iterations", "200"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out) >= {"systems", "recommended", "reasons", "sweeps"}
-    assert out["recommended"] == "drogue"
+    assert set(out["systems"]) == set(SYSTEMS)
+    assert out["recommended"] in SYSTEMS
+    assert out["systems"][out["recommended"]]["feasible"] is True
     sweep = out["sweeps"]["deployment-time"]
     assert len(sweep["values"]) == len(sweep["weights"]["drogue"])
     # A longer allowed deployment time never makes the drogue heavier.
     weights = [w for w in sweep["weights"]["drogue"] if w is not None]
-    assert all(b <= a * (1 + 1e-6) for a, b in zip(weights, weights[1:]))
+    assert len(weights) >= 3
+    assert all(
+        b <= a * (1 + 1e-6) for a, b in zip(weights[:-1], weights[1:], strict=True)
+    )
     for name in (
         "trade.md",
         "trade.json",
@@ -291,7 +279,7 @@ def test_trade_cli_json_and_report(capsys, tmp_path, default_dict):
         "sweep_deployment-time.png",
     ):
         assert (report / name).stat().st_size > 100
-    assert "drogue" in (report / "trade.md").read_text()
+    assert "Recommendation" in (report / "trade.md").read_text()
 
 
 def test_cli_bad_input_exits_2(capsys, tmp_path):
