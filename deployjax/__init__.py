@@ -29,6 +29,11 @@ from ._design import (
 )
 from ._design import DesignVariable as DesignVariable
 from ._design import OptimizeSettings as OptimizeSettings
+from ._dispersion import AbstractDispersion as AbstractDispersion
+from ._dispersion import LognormalDispersion as LognormalDispersion
+from ._dispersion import NormalDispersion as NormalDispersion
+from ._dispersion import TruncatedNormalDispersion as TruncatedNormalDispersion
+from ._dispersion import UniformDispersion as UniformDispersion
 from ._dynamics import AbstractDynamics as AbstractDynamics
 from ._dynamics import FlightDynamics as FlightDynamics
 from ._dynamics import Forces as Forces
@@ -48,6 +53,11 @@ from ._groundtest import local_derivatives as local_derivatives
 from ._groundtest import resistance_from_motion as resistance_from_motion
 from ._groundtest import simulate_ground_test as simulate_ground_test
 from ._groundtest import two_point_solution as two_point_solution
+from ._montecarlo import FAILURE_MODES as FAILURE_MODES
+from ._montecarlo import MonteCarloResult as MonteCarloResult
+from ._montecarlo import draw_samples as draw_samples
+from ._montecarlo import monte_carlo as monte_carlo
+from ._montecarlo import wilson_interval as wilson_interval
 from ._parachute import Bag as Bag
 from ._parachute import Parachute as Parachute
 from ._parachute import Section as Section
@@ -58,6 +68,7 @@ from ._paths import parameter_paths as parameter_paths
 from ._paths import set_parameter as set_parameter
 from ._paths import set_parameters as set_parameters
 from ._plot import plot_deployment as plot_deployment
+from ._plot import plot_monte_carlo as plot_monte_carlo
 from ._relations import EjectionBalance as EjectionBalance
 from ._relations import drogue_weight as drogue_weight
 from ._relations import flight_ejection_balance as flight_ejection_balance

@@ -12,6 +12,7 @@ import equinox as eqx
 
 from ._atmosphere import AbstractAtmosphere
 from ._design import OptimizeSettings
+from ._dispersion import AbstractDispersion
 from ._leaf import as_leaf
 from ._parachute import Bag, Parachute
 from ._systems import SYSTEMS, AbstractExtractionSystem, Drogue, Mortar, Rocket
@@ -78,7 +79,8 @@ class Case(eqx.Module):
     ``mortar_weight`` is ``None`` (the calibrated mortar weight model of
     :class:`~deployjax._weights.MortarWeightModel`) unless the case file has a
     ``[mortar_weight]`` table; only the weight estimates read it, not the simulation.
-    ``optimize`` (the ``[optimize]`` table) is read only by the design optimizer.
+    ``optimize`` (the ``[optimize]`` table) is read only by the design optimizer and
+    ``dispersions`` (``[[dispersions]]``) only by Monte-Carlo runs.
     """
 
     name: str = eqx.field(static=True)
@@ -96,6 +98,7 @@ class Case(eqx.Module):
     constraints: Constraints = Constraints()
     simulation: Simulation = Simulation()
     optimize: OptimizeSettings = OptimizeSettings()
+    dispersions: tuple[AbstractDispersion, ...] = ()
 
     def __check_init__(self):
         if getattr(self, self.deployment.system) is None:

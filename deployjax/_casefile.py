@@ -31,6 +31,7 @@ import numpy as np
 from ._atmosphere import ATMOSPHERES
 from ._case import Case, Constraints, Deployment, Simulation
 from ._design import DesignVariable, OptimizeSettings
+from ._dispersion import DISPERSIONS
 from ._parachute import Bag, Parachute, Section
 from ._systems import SYSTEMS, Drogue, Mortar, Rocket
 from ._vehicle import Flight, Planet, Vehicle
@@ -277,7 +278,26 @@ NOT_DESIGN_VARIABLES: tuple[str, ...] = (
     "simulation",
     "mortar_weight",
     "optimize",
+    "dispersions",
 )
+
+#: The keys of a ``[[dispersions]]`` entry for each ``distribution`` (besides
+#: ``parameter`` and ``distribution``). ``normal`` and ``truncated_normal`` take
+#: exactly one of ``std`` and ``relative_std``.
+DISPERSION_KEYS: dict[str, dict[str, Key]] = {
+    "normal": {
+        "std": number(POSITIVE, required=False),
+        "relative_std": number(POSITIVE, required=False),
+    },
+    "uniform": {"low": number(), "high": number()},
+    "lognormal": {"relative_std": number(POSITIVE)},
+    "truncated_normal": {
+        "std": number(POSITIVE, required=False),
+        "relative_std": number(POSITIVE, required=False),
+        "low": number(),
+        "high": number(),
+    },
+}
 
 #: ``[atmosphere] model = ...`` -> the other keys of ``[atmosphere]`` for that model.
 ATMOSPHERE_MODELS: dict[str, AtmosphereModel] = {
@@ -305,6 +325,7 @@ TOP_LEVEL_KEYS: tuple[str, ...] = (
     "constraints",
     "simulation",
     "optimize",
+    "dispersions",
 )
 
 #: The tables every case file has ([atmosphere] and [parachute] have their own rules).
@@ -492,20 +513,9 @@ def _check_optimize(value: Any, case: Case, model: str) -> OptimizeSettings:
         where = f"{path}.variables[{i}]"
         variable = _check_table(where, entry, VARIABLE_KEYS)
         parameter = variable["parameter"]
-        if parameter not in known:
-            close = difflib.get_close_matches(parameter, list(known), n=3, cutoff=0.6)
-            hint = f"; close matches: {', '.join(close)}" if close else ""
-            raise CaseError(
-                f"{where}.parameter",
-                f"{_quote(parameter)} is not a numeric parameter of this case{hint}",
-            )
-        if parameter.split(".")[0].split("[")[0] in NOT_DESIGN_VARIABLES:
-            raise CaseError(
-                f"{where}.parameter",
-                f"{_quote(parameter)} cannot be a design variable (the tables "
-                f"{', '.join(f'[{t}]' for t in NOT_DESIGN_VARIABLES)} are settings, "
-                "not design)",
-            )
+        _check_parameter_path(
+            f"{where}.parameter", parameter, known, "a design variable"
+        )
         if parameter in first_with_parameter:
             raise CaseError(
                 f"{where}.parameter",
@@ -529,6 +539,114 @@ def _check_optimize(value: Any, case: Case, model: str) -> OptimizeSettings:
                     )
         variables.append(DesignVariable(**variable))
     return OptimizeSettings(**checked, variables=tuple(variables))
+
+
+def physical_range(path: str, model: str) -> Range:
+    """The range of values the case file allows for the parameter at ``path``."""
+    rule = _rule_for(path, model)
+    return Range() if rule is None or rule.range is None else rule.range
+
+
+def _check_parameter_path(where: str, parameter: str, known, what: str) -> None:
+    if parameter not in known:
+        close = difflib.get_close_matches(parameter, list(known), n=3, cutoff=0.6)
+        hint = f"; close matches: {', '.join(close)}" if close else ""
+        raise CaseError(
+            where, f"{_quote(parameter)} is not a numeric parameter of this case{hint}"
+        )
+    if parameter.split(".")[0].split("[")[0] in NOT_DESIGN_VARIABLES:
+        raise CaseError(
+            where,
+            f"{_quote(parameter)} cannot be {what} (the tables "
+            f"{', '.join(f'[{t}]' for t in NOT_DESIGN_VARIABLES)} are settings, "
+            "not design)",
+        )
+
+
+def _check_dispersions(value: Any, case: Case, model: str) -> tuple:
+    """The ``[[dispersions]]`` entries as dispersion modules."""
+    from ._paths import parameter_paths  # _paths imports this module
+
+    path = "dispersions"
+    if not isinstance(value, list | tuple) or not all(
+        isinstance(e, Mapping) for e in value
+    ):
+        raise CaseError(
+            path,
+            f"expected an array of tables ([[dispersions]]), got {_describe(value)}",
+        )
+    known = parameter_paths(case, system="all")
+    out = []
+    first: dict[str, int] = {}
+    for i, entry in enumerate(value):
+        where = f"{path}[{i}]"
+        head = _check_table(
+            where,
+            {k: v for k, v in entry.items() if k in ("parameter", "distribution")},
+            {"parameter": string(), "distribution": string(DISPERSIONS)},
+        )
+        parameter, distribution = head["parameter"], head["distribution"]
+        _check_parameter_path(f"{where}.parameter", parameter, known, "dispersed")
+        if parameter in first:
+            raise CaseError(
+                f"{where}.parameter",
+                f"{_quote(parameter)} is already dispersed by {path}[{first[parameter]}]",
+            )
+        first[parameter] = i
+        keys = DISPERSION_KEYS[distribution]
+        rest = {
+            k: v for k, v in entry.items() if k not in ("parameter", "distribution")
+        }
+        for key in rest:
+            if key not in keys:
+                users = [d for d, k in DISPERSION_KEYS.items() if key in k]
+                used = f" (only by {', '.join(map(_quote, users))})" if users else ""
+                raise CaseError(
+                    where,
+                    f"key {key!r} is not used by distribution {_quote(distribution)}"
+                    f"{used}",
+                )
+        settings = _check_table(where, rest, keys)
+        nominal = float(known[parameter])
+        allowed = physical_range(parameter, model)
+        if "std" in keys:
+            if ("std" in settings) == ("relative_std" in settings):
+                raise CaseError(where, "give exactly one of 'std' and 'relative_std'")
+            if "relative_std" in settings:
+                if nominal == 0.0:
+                    raise CaseError(
+                        f"{where}.relative_std",
+                        f"the nominal value of {parameter} is 0; give 'std'",
+                    )
+                settings["std"] = settings.pop("relative_std") * abs(nominal)
+        if distribution == "lognormal" and not nominal > 0:
+            raise CaseError(
+                f"{where}.distribution",
+                f"a lognormal needs a nominal value > 0, {parameter} is {nominal!r}",
+            )
+        if "low" in keys:
+            if not settings["low"] < settings["high"]:
+                raise CaseError(
+                    f"{where}.high",
+                    f"must be > low ({settings['low']!r}), got {settings['high']!r}",
+                )
+            bounds = ("low", "high") if distribution == "uniform" else ()
+            for bound in bounds:
+                if settings[bound] not in allowed:
+                    raise CaseError(
+                        f"{where}.{bound}",
+                        f"must be {allowed} (the range of {parameter}), got "
+                        f"{settings[bound]!r}",
+                    )
+            if distribution == "truncated_normal" and not (
+                settings["low"] in allowed or settings["high"] in allowed
+            ):
+                raise CaseError(
+                    where,
+                    f"[low, high] does not overlap the range of {parameter} ({allowed})",
+                )
+        out.append(DISPERSIONS[distribution](parameter=parameter, **settings))
+    return tuple(out)
 
 
 def _default_name(source: str) -> str:
@@ -642,6 +760,9 @@ def _build_case(data: Any, system: str | None, source: str) -> Case:
     if "optimize" in data:
         settings = _check_optimize(data["optimize"], case, model)
         case = eqx.tree_at(lambda c: c.optimize, case, settings)
+    if "dispersions" in data:
+        dispersions = _check_dispersions(data["dispersions"], case, model)
+        case = Case(**parts, optimize=case.optimize, dispersions=dispersions)
     return case
 
 
@@ -706,9 +827,10 @@ def default_case(system: str | None = None) -> Case:
 def _plain(value: Any, path: str) -> Any:
     if isinstance(value, eqx.Module):
         out = {}
-        model = getattr(type(value), "model", None)
-        if isinstance(model, str):  # an atmosphere: its key is a class variable
-            out["model"] = model
+        for key in ("model", "distribution"):  # an atmosphere's or a dispersion's
+            kind = getattr(type(value), key, None)  # key is a class variable
+            if isinstance(kind, str):
+                out[key] = kind
         for field in dataclasses.fields(value):
             if not field.init:  # not a case-file key
                 continue

@@ -107,6 +107,69 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_montecarlo(args) -> int:
+    _check_writable(args.plot, "--plot")
+    _check_writable(args.samples, "--samples")
+    if args.n < 1:
+        raise _BadInput(f"-n: must be >= 1, got {args.n}")
+    if args.chunk_size < 1:
+        raise _BadInput(f"--chunk-size: must be >= 1, got {args.chunk_size}")
+    case = _load(args, builtin="dispersed.toml")
+    if not case.dispersions:
+        raise _BadInput(
+            f"{args.case}: the case has no [[dispersions]] (see the built-in "
+            "deployjax/cases/dispersed.toml, the default of this command)"
+        )
+    from tqdm import tqdm
+
+    from ._montecarlo import monte_carlo
+
+    bar = tqdm(total=args.n, desc="samples", unit="sample", disable=None, leave=False)
+    try:
+        result = monte_carlo(
+            case,
+            args.n,
+            seed=args.seed,
+            chunk_size=args.chunk_size,
+            callback=lambda done, total: bar.update(done - bar.n),
+        )
+    finally:
+        bar.close()
+    if args.samples:
+        result.write_csv(args.samples)
+    if args.plot:
+        from ._plot import plot_monte_carlo
+
+        plot_monte_carlo(result, args.plot)
+    out = result.to_json()
+    if args.json:
+        print(json.dumps(out, allow_nan=False))
+        return 0
+    print(f"case:      {case.name}")
+    print(
+        f"system:    {result.system}   samples: {result.samples}   seed: {result.seed}"
+    )
+    print("outcomes:  " + ", ".join(f"{k} {v}" for k, v in out["outcomes"].items()))
+    print("failure probability (95 % Wilson interval):")
+    for mode, p in out["failure_probability"].items():
+        lo, hi = p["ci95"]
+        print(
+            f"  {mode:<6} {p['estimate']:.4g}  [{lo:.4g}, {hi:.4g}]  "
+            f"({p['failures']} of {result.samples})"
+        )
+    print(
+        "quantiles     "
+        + "".join(f"{k:>12}" for k in ("p01", "p05", "p50", "p95", "p99"))
+    )
+    for name, q in out["quantiles"].items():
+        print(f"  {name:<16}" + "".join(f"{v:>12.5g}" for v in q.values()))
+    print(
+        f"throughput: {out['throughput']:.4g} samples/s ({result.elapsed:.1f} s, "
+        f"first chunk with compilation {result.compile_time:.1f} s)"
+    )
+    return 0
+
+
 def _cmd_sensitivities(args) -> int:
     case = _load(args)
     from ._sensitivity import (
@@ -463,6 +526,33 @@ def _parser() -> argparse.ArgumentParser:
         "--plot", metavar="FILE", help="write measured vs fitted motion and residuals"
     )
     fit.set_defaults(func=_cmd_fit)
+    montecarlo = commands.add_parser(
+        "montecarlo",
+        help="Monte-Carlo failure probabilities under the case's dispersions",
+        description=(
+            "Draw N samples of the case's [[dispersions]] (sample i depends only on "
+            "the seed and i), simulate them in vmapped chunks sharded over the local "
+            "devices, and report outcome counts, failure probabilities (slack lines, "
+            "stall, late full stretch) with 95 %% Wilson intervals, quantiles and the "
+            "worst samples. Without CASE: the built-in dispersed default case."
+        ),
+    )
+    add_case_arguments(montecarlo)
+    montecarlo.add_argument(
+        "-n", type=int, default=10000, help="samples (default 10000)"
+    )
+    montecarlo.add_argument(
+        "--seed", type=int, default=0, help="random seed (default 0)"
+    )
+    montecarlo.add_argument(
+        "--chunk-size", type=int, default=1024, help="samples per compiled batch"
+    )
+    montecarlo.add_argument("--plot", metavar="FILE", help="write histograms")
+    montecarlo.add_argument(
+        "--samples", metavar="FILE.csv", help="write one CSV row per sample"
+    )
+    montecarlo.set_defaults(func=_cmd_montecarlo)
+
     _add_plugin_commands(commands, add_case_arguments)
     return parser
 

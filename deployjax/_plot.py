@@ -150,3 +150,54 @@ def plot_fit(fit, time, x, path: str | Path | None = None, *, rate=None):
         fig.savefig(path, dpi=130)
         plt.close(fig)
     return fig
+
+
+def plot_monte_carlo(result, path: str | Path | None = None):
+    """Histograms of minimum line tension and deployment time of a Monte-Carlo run,
+    with the requirements marked, and the failure probabilities with their 95 %
+    intervals. Saves to ``path`` when given; returns the figure."""
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), layout="constrained")
+    full = result.status == 0
+    axes[0].hist(result.min_tension, bins=60, color="tab:blue")
+    axes[0].axvline(
+        result.min_tension_required, color="tab:red", ls="--", label="min_tension"
+    )
+    axes[0].set_xlabel("minimum line tension $T_V$ (N)")
+    axes[0].set_ylabel("samples")
+    axes[0].legend(fontsize=8)
+    axes[1].hist(result.deployment_time[full], bins=60, color="tab:green")
+    axes[1].axvline(
+        result.max_deployment_time,
+        color="tab:red",
+        ls="--",
+        label="max_deployment_time",
+    )
+    axes[1].set_xlabel("deployment time, runs reaching full stretch (s)")
+    axes[1].legend(fontsize=8)
+    probabilities = result.failure_probability()
+    modes = list(probabilities)
+    estimates = np.array([probabilities[m]["estimate"] for m in modes])
+    lo = np.array([probabilities[m]["ci95"][0] for m in modes])
+    hi = np.array([probabilities[m]["ci95"][1] for m in modes])
+    axes[2].bar(modes, estimates, color="0.6")
+    axes[2].errorbar(
+        modes,
+        estimates,
+        yerr=[estimates - lo, hi - estimates],
+        fmt="none",
+        color="k",
+        capsize=4,
+    )
+    axes[2].set_ylabel("failure probability (95 % Wilson interval)")
+    axes[2].set_title(f"{result.samples} samples, seed {result.seed}")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig

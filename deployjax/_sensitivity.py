@@ -15,6 +15,7 @@ _NOT_REPORTED = (
     "simulation.atol",
     "mortar_weight.",
     "optimize.",
+    "dispersions[",
 )
 #: The results whose sensitivities are reported, in order.
 SENSITIVITY_OUTPUTS: tuple[str, ...] = ("deployment_time", "rate_at_end", "min_tension")

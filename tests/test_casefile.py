@@ -942,3 +942,142 @@ def test_optimize_duplicate_variable_and_bad_allowance(default_dict):
         dj.CaseError, match="structure_weight_per_reaction_load: must be >= 0"
     ):
         dj.case_from_dict(default_dict)
+
+
+# --------------------------------------------------------------------------------------
+# [[dispersions]].
+# --------------------------------------------------------------------------------------
+
+
+def test_dispersions_load_and_round_trip(default_dict, tmp_path):
+    default_dict["dispersions"] = [
+        {
+            "parameter": "mortar.ejection_velocity",
+            "distribution": "normal",
+            "relative_std": 0.05,
+        },
+        {
+            "parameter": "parachute.sections[0].friction",
+            "distribution": "uniform",
+            "low": 20.0,
+            "high": 40.0,
+        },
+        {"parameter": "bag.mass", "distribution": "lognormal", "relative_std": 0.1},
+        {
+            "parameter": "atmosphere.density",
+            "distribution": "truncated_normal",
+            "std": 4e-4,
+            "low": 0.003,
+            "high": 0.005,
+        },
+    ]
+    case = dj.case_from_dict(default_dict)
+    kinds = [type(d) for d in case.dispersions]
+    assert kinds == [
+        dj.NormalDispersion,
+        dj.UniformDispersion,
+        dj.LognormalDispersion,
+        dj.TruncatedNormalDispersion,
+    ]
+    assert float(case.dispersions[0].std) == pytest.approx(0.05 * 38.0)  # relative
+    path = tmp_path / "case.toml"
+    dj.save_case(case, path)
+    again = dj.load_case(path)
+    assert [type(d) for d in again.dispersions] == kinds
+    assert float(again.dispersions[3].high) == 0.005
+
+
+@pytest.mark.parametrize(
+    ("entry", "where", "words"),
+    [
+        (
+            {"parameter": "vehicle.mas", "distribution": "normal", "std": 1.0},
+            "dispersions[0].parameter",
+            "vehicle.mass",
+        ),
+        (
+            {
+                "parameter": "constraints.min_tension",
+                "distribution": "normal",
+                "std": 1.0,
+            },
+            "dispersions[0].parameter",
+            "cannot be dispersed",
+        ),
+        (
+            {"parameter": "vehicle.mass", "distribution": "gamma", "std": 1.0},
+            "dispersions[0].distribution",
+            "must be one of",
+        ),
+        (
+            {"parameter": "vehicle.mass", "distribution": "normal"},
+            "dispersions[0]",
+            "exactly one of 'std' and 'relative_std'",
+        ),
+        (
+            {"parameter": "vehicle.mass", "distribution": "normal", "std": -1.0},
+            "dispersions[0].std",
+            "must be > 0",
+        ),
+        (
+            {
+                "parameter": "vehicle.mass",
+                "distribution": "uniform",
+                "low": 5.0,
+                "high": 1.0,
+            },
+            "dispersions[0].high",
+            "must be > low",
+        ),
+        (
+            {
+                "parameter": "vehicle.mass",
+                "distribution": "uniform",
+                "low": -5.0,
+                "high": 1.0,
+            },
+            "dispersions[0].low",
+            "the range of vehicle.mass",
+        ),
+        (
+            {"parameter": "vehicle.mass", "distribution": "lognormal", "std": 1.0},
+            "dispersions[0]",
+            "not used by distribution",
+        ),
+        (
+            {
+                "parameter": "flight.flight_path_angle",
+                "distribution": "lognormal",
+                "relative_std": 0.1,
+            },
+            "dispersions[0].distribution",
+            "nominal value > 0",
+        ),
+        (
+            {
+                "parameter": "bag.wake_factor",
+                "distribution": "truncated_normal",
+                "std": 0.1,
+                "low": 2.0,
+                "high": 3.0,
+            },
+            "dispersions[0]",
+            "does not overlap",
+        ),
+    ],
+)
+def test_dispersion_errors_name_the_key(default_dict, entry, where, words):
+    default_dict["dispersions"] = [entry]
+    with pytest.raises(dj.CaseError) as error:
+        dj.case_from_dict(default_dict)
+    assert str(error.value).startswith(where), str(error.value)
+    assert words in str(error.value)
+
+
+def test_dispersion_duplicates_are_rejected(default_dict):
+    entry = {"parameter": "vehicle.mass", "distribution": "normal", "std": 1.0}
+    default_dict["dispersions"] = [entry, dict(entry)]
+    with pytest.raises(
+        dj.CaseError, match=r"dispersions\[1\].parameter: .* already dispersed"
+    ):
+        dj.case_from_dict(default_dict)

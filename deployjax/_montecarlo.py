@@ -1,0 +1,354 @@
+"""Monte-Carlo uncertainty studies: vmapped batches of dispersed deployments.
+
+Sample i draws its parameters from the case's ``[[dispersions]]`` with the random key
+``fold_in(fold_in(key(seed), i), j)`` for dispersion j, so its values depend only on
+(seed, i, j): the results are the same whatever the batch size, the chunking or the
+number of devices. Chunks of samples are vmapped through one compiled simulation and
+sharded over the local devices along the sample axis (a 1-D ``jax.sharding.Mesh``).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from ._case import Case
+from ._paths import get_parameter, set_parameters
+from ._simulate import canonical_case, simulate_case
+from ._status import STATUS_NAMES, Status
+
+__all__ = [
+    "FAILURE_MODES",
+    "MonteCarloResult",
+    "draw_samples",
+    "monte_carlo",
+    "wilson_interval",
+]
+
+#: The failure modes a sample is counted under (a sample may fail in several).
+FAILURE_MODES: tuple[str, ...] = ("any", "slack", "stall", "late")
+_QUANTILES = {"p01": 0.01, "p05": 0.05, "p50": 0.50, "p95": 0.95, "p99": 0.99}
+
+
+def wilson_interval(failures: int, samples: int, z: float = 1.959963984540054):
+    """The Wilson score interval (lo, hi) of a binomial proportion (95 % by default);
+    proper also when no failure (or no success) is seen."""
+    if samples <= 0:
+        return (0.0, 1.0)
+    p = failures / samples
+    denominator = 1.0 + z * z / samples
+    centre = (p + z * z / (2 * samples)) / denominator
+    half = (
+        z
+        * math.sqrt(p * (1 - p) / samples + z * z / (4 * samples * samples))
+        / denominator
+    )
+    low = 0.0 if failures == 0 else max(0.0, centre - half)
+    high = 1.0 if failures == samples else min(1.0, centre + half)
+    return (low, high)
+
+
+def _physical_bounds(case: Case) -> tuple[np.ndarray, np.ndarray]:
+    """Each dispersed parameter's physical range (closed; open ends nudged inward)."""
+    from ._casefile import physical_range
+
+    model = type(case.atmosphere).model
+    lows, highs = [], []
+    for d in case.dispersions:
+        r = physical_range(d.parameter, model)
+        low = -np.inf if r.low is None else float(r.low)
+        high = np.inf if r.high is None else float(r.high)
+        if r.low_open:
+            low = float(np.nextafter(low, np.inf)) if low != 0.0 else 1e-300
+        if r.high_open:
+            high = float(np.nextafter(high, -np.inf))
+        lows.append(low)
+        highs.append(high)
+    return np.array(lows), np.array(highs)
+
+
+def _strip(case: Case) -> Case:
+    """The case without its dispersions (static structure the simulation ignores)."""
+    return Case(
+        **{
+            f.name: getattr(case, f.name)
+            for f in dataclasses.fields(case)
+            if f.name != "dispersions"
+        }
+    )
+
+
+def _draw(index, key, case, dispersions, lows, highs):
+    sample_key = jax.random.fold_in(key, index)
+    values = []
+    for j, dispersion in enumerate(dispersions):
+        u = jax.random.uniform(jax.random.fold_in(sample_key, j), dtype=float)
+        nominal = get_parameter(case, dispersion.parameter)
+        values.append(dispersion.draw(u, nominal, lows[j], highs[j]))
+    return jnp.stack(values)
+
+
+@eqx.filter_jit
+def _draw_batch(indices, key, case, dispersions, lows, highs):
+    return jax.vmap(lambda i: _draw(i, key, case, dispersions, lows, highs))(indices)
+
+
+@eqx.filter_jit
+def _run_chunk(indices, key, case, dispersions, lows, highs):
+    paths = [d.parameter for d in dispersions]
+
+    def one(index):
+        values = _draw(index, key, case, dispersions, lows, highs)
+        sample = set_parameters(case, {p: values[j] for j, p in enumerate(paths)})
+        result = simulate_case(sample, save_series=False)
+        return (
+            values,
+            result.status._value,
+            result.deployment_time,
+            result.min_tension,
+            result.rate_at_end,
+        )
+
+    return jax.vmap(one)(indices)
+
+
+def draw_samples(case: Case, indices, seed: int = 0) -> dict[str, np.ndarray]:
+    """The dispersed parameter values of the given sample indices, by path (what
+    :func:`monte_carlo` simulates for those samples)."""
+    if not case.dispersions:
+        raise ValueError("the case has no [[dispersions]]")
+    lows, highs = _physical_bounds(case)
+    values = _draw_batch(
+        jnp.asarray(indices),
+        jax.random.key(seed),
+        canonical_case(_strip(case)),
+        case.dispersions,
+        lows,
+        highs,
+    )
+    values = np.asarray(values)
+    return {d.parameter: values[:, j] for j, d in enumerate(case.dispersions)}
+
+
+@dataclasses.dataclass(frozen=True)
+class MonteCarloResult:
+    """Per-sample results of a Monte-Carlo run and their statistics.
+
+    Attributes:
+        seed: the seed.
+        system: the system simulated.
+        parameters: the dispersed parameters' paths.
+        values: (samples, parameters) the drawn values.
+        status: (samples,) status codes (:data:`deployjax.Status` values).
+        deployment_time, min_tension, rate_at_end: (samples,) results (s, N, m/s).
+        min_tension_required, max_deployment_time: the case's requirements.
+        elapsed: wall time of the run (s), compilation included.
+        compile_time: wall time of the first chunk (s), compilation included.
+    """
+
+    seed: int
+    system: str
+    parameters: tuple[str, ...]
+    values: np.ndarray
+    status: np.ndarray
+    deployment_time: np.ndarray
+    min_tension: np.ndarray
+    rate_at_end: np.ndarray
+    min_tension_required: float
+    max_deployment_time: float
+    elapsed: float
+    compile_time: float
+
+    @property
+    def samples(self) -> int:
+        return int(self.status.shape[0])
+
+    def failures(self) -> dict[str, np.ndarray]:
+        """Boolean per-sample failure indicators: ``slack`` (T_V below
+        ``min_tension`` at some time of the run), ``stall``, ``late`` (time limit, or
+        full stretch after ``max_deployment_time``) and ``any`` (one of those, or a
+        solver failure)."""
+        stall = self.status == int(Status.stall._value)
+        time_limit = self.status == int(Status.time_limit._value)
+        solver = self.status == int(Status.solver_failure._value)
+        slack = self.min_tension < self.min_tension_required
+        late = time_limit | (
+            (self.status == int(Status.full_stretch._value))
+            & (self.deployment_time > self.max_deployment_time)
+        )
+        return {
+            "any": slack | stall | late | solver,
+            "slack": slack,
+            "stall": stall,
+            "late": late,
+        }
+
+    def outcomes(self) -> dict[str, int]:
+        """Counts of samples by status."""
+        return {
+            name: int(np.sum(self.status == code))
+            for code, name in enumerate(STATUS_NAMES)
+        }
+
+    def failure_probability(self) -> dict[str, dict]:
+        """``{mode: {estimate, failures, ci95: [lo, hi]}}`` (Wilson intervals)."""
+        out = {}
+        for mode, failed in self.failures().items():
+            k = int(np.sum(failed))
+            out[mode] = {
+                "estimate": k / self.samples,
+                "failures": k,
+                "ci95": list(wilson_interval(k, self.samples)),
+            }
+        return out
+
+    def quantiles(self) -> dict[str, dict[str, float]]:
+        """p01 ... p99 of ``min_tension``, ``deployment_time`` and ``rate_at_end``
+        over all samples."""
+        return {
+            name: {
+                key: float(np.quantile(getattr(self, name), q))
+                for key, q in _QUANTILES.items()
+            }
+            for name in ("min_tension", "deployment_time", "rate_at_end")
+        }
+
+    def worst(self, count: int = 5) -> list[dict]:
+        """The samples with the lowest tension margin (failed samples first)."""
+        failed = self.failures()["any"]
+        order = np.lexsort((self.min_tension - self.min_tension_required, ~failed))
+        return [self.sample(int(i)) for i in order[:count]]
+
+    def sample(self, index: int) -> dict:
+        """One sample's parameters and results."""
+        return {
+            "index": index,
+            "parameters": {
+                p: float(self.values[index, j]) for j, p in enumerate(self.parameters)
+            },
+            "status": STATUS_NAMES[int(self.status[index])],
+            "deployment_time": float(self.deployment_time[index]),
+            "min_tension": float(self.min_tension[index]),
+            "rate_at_end": float(self.rate_at_end[index]),
+        }
+
+    def to_json(self) -> dict:
+        """The ``deployjax montecarlo --json`` object."""
+        return {
+            "samples": self.samples,
+            "seed": self.seed,
+            "system": self.system,
+            "parameters": list(self.parameters),
+            "outcomes": self.outcomes(),
+            "failure_probability": self.failure_probability(),
+            "quantiles": self.quantiles(),
+            "worst": self.worst(),
+            "throughput": self.samples / self.elapsed,
+            "elapsed": self.elapsed,
+            "compile_time": self.compile_time,
+        }
+
+    def write_csv(self, path: str | Path) -> None:
+        """One row per sample: ``index``, each dispersed parameter by its path,
+        ``status``, ``deployment_time``, ``min_tension``, ``rate_at_end``."""
+        with open(path, "w", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            writer.writerow(
+                ["index", *self.parameters, "status", "deployment_time"]
+                + ["min_tension", "rate_at_end"]
+            )
+            for i in range(self.samples):
+                writer.writerow(
+                    [i, *(repr(float(v)) for v in self.values[i])]
+                    + [STATUS_NAMES[int(self.status[i])]]
+                    + [
+                        repr(float(self.deployment_time[i])),
+                        repr(float(self.min_tension[i])),
+                        repr(float(self.rate_at_end[i])),
+                    ]
+                )
+
+
+def monte_carlo(
+    case: Case,
+    samples: int,
+    *,
+    seed: int = 0,
+    system: str | None = None,
+    chunk_size: int = 1024,
+    devices=None,
+    callback: Callable[[int, int], None] | None = None,
+) -> MonteCarloResult:
+    """Simulate ``samples`` dispersed copies of ``case``.
+
+    Args:
+        case: a case with ``[[dispersions]]``.
+        samples: the number of samples (>= 1).
+        seed: the random seed; sample i depends only on (seed, i).
+        system: the system to simulate (default ``case.deployment.system``).
+        chunk_size: samples per compiled batch (rounded up to a multiple of the
+            number of devices); memory grows with it (the solver keeps every step of
+            every sample in a chunk for the minimum tension).
+        devices: the devices to shard each chunk over (default: all local
+            devices, ``jax.local_devices()``).
+        callback: called with (samples done, samples) after each chunk.
+    """
+    if samples < 1:
+        raise ValueError(f"samples must be >= 1, got {samples}")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    if system is not None:
+        case = case.with_system(system)
+    if not case.dispersions:
+        raise ValueError("the case has no [[dispersions]] to draw from")
+    devices = list(jax.local_devices() if devices is None else devices)
+    chunk = -(-min(chunk_size, samples) // len(devices)) * len(devices)
+    mesh = Mesh(np.array(devices), ("samples",))
+    sharding = NamedSharding(mesh, PartitionSpec("samples"))
+    lows, highs = _physical_bounds(case)
+    key = jax.random.key(seed)
+    base = canonical_case(_strip(case))
+    outputs = []
+    start = time.perf_counter()
+    compile_time = 0.0
+    for first in range(0, samples, chunk):
+        indices = np.arange(first, first + chunk)
+        indices = np.minimum(indices, samples - 1)  # pad the last chunk
+        indices = jax.device_put(jnp.asarray(indices), sharding)
+        out = jax.device_get(
+            _run_chunk(indices, key, base, case.dispersions, lows, highs)
+        )
+        count = min(chunk, samples - first)
+        outputs.append([np.asarray(o)[:count] for o in out])
+        if first == 0:
+            compile_time = time.perf_counter() - start
+        if callback is not None:
+            callback(first + count, samples)
+    elapsed = time.perf_counter() - start
+    values, status, deployment_time, min_tension, rate_at_end = (
+        np.concatenate(parts) for parts in zip(*outputs, strict=True)
+    )
+    return MonteCarloResult(
+        seed=seed,
+        system=case.deployment.system,
+        parameters=tuple(d.parameter for d in case.dispersions),
+        values=values,
+        status=status.astype(np.int64),
+        deployment_time=deployment_time,
+        min_tension=min_tension,
+        rate_at_end=rate_at_end,
+        min_tension_required=float(case.constraints.min_tension),
+        max_deployment_time=float(case.constraints.max_deployment_time),
+        elapsed=elapsed,
+        compile_time=compile_time,
+    )

@@ -1,0 +1,231 @@
+"""Monte-Carlo runs (deployjax.monte_carlo): per-sample results against single
+simulations, invariance to chunking and to the number of devices, truncated draws
+against scipy's distributions, a failure probability known independently (scipy
+reference model), Wilson interval coverage, and the ``montecarlo`` command."""
+
+import json
+import os
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reference import reference_simulate
+from scipy import stats
+from scipy.optimize import brentq
+
+import deployjax as dj
+from deployjax._cli import main
+
+DISPERSED = Path(dj.__file__).parent / "cases" / "dispersed.toml"
+N, CHUNK = 40, 16
+
+
+@pytest.fixture(scope="module")
+def dispersed():
+    return dj.load_case(DISPERSED)
+
+
+@pytest.fixture(scope="module")
+def run16(dispersed):
+    return dj.monte_carlo(dispersed, N, seed=3, chunk_size=CHUNK)
+
+
+def _assert_same(a, b, rtol=1e-12):
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.values, b.values)
+    for name in ("deployment_time", "min_tension", "rate_at_end"):
+        np.testing.assert_allclose(
+            getattr(a, name), getattr(b, name), rtol=rtol, atol=1e-12
+        )
+
+
+def test_samples_equal_single_simulations(dispersed, run16):
+    indices = [0, 7, 23, 39]
+    drawn = dj.draw_samples(dispersed, indices, seed=3)
+    for k, i in enumerate(indices):
+        values = {p: float(v[k]) for p, v in drawn.items()}
+        np.testing.assert_array_equal(list(values.values()), run16.values[i])
+        result = dj.simulate(dj.set_parameters(dispersed, values), save_series=False)
+        assert int(result.status._value) == run16.status[i]
+        assert float(result.deployment_time) == pytest.approx(
+            run16.deployment_time[i], rel=1e-10
+        )
+        assert float(result.min_tension) == pytest.approx(
+            run16.min_tension[i], rel=1e-9, abs=1e-9
+        )
+        assert float(result.rate_at_end) == pytest.approx(
+            run16.rate_at_end[i], rel=1e-9, abs=1e-9
+        )
+
+
+def test_results_do_not_depend_on_chunking_or_sample_count(dispersed, run16):
+    whole = dj.monte_carlo(dispersed, N, seed=3, chunk_size=N)
+    _assert_same(run16, whole)
+    # The first 25 samples of a 25-sample run are the first 25 of the 40-sample run.
+    fewer = dj.monte_carlo(dispersed, 25, seed=3, chunk_size=CHUNK)
+    np.testing.assert_array_equal(fewer.values, run16.values[:25])
+    other_seed = dj.monte_carlo(dispersed, N, seed=4, chunk_size=CHUNK)
+    assert not np.array_equal(other_seed.values, run16.values)
+
+
+def test_four_devices_give_the_same_results(run16, tmp_path):
+    script = f"""
+import json, jax, numpy as np, deployjax as dj
+assert len(jax.local_devices()) == 4, jax.local_devices()
+r = dj.monte_carlo(dj.load_case({str(DISPERSED)!r}), {N}, seed=3, chunk_size={CHUNK})
+np.savez({str(tmp_path / "four.npz")!r}, values=r.values, status=r.status,
+         deployment_time=r.deployment_time, min_tension=r.min_tension,
+         rate_at_end=r.rate_at_end)
+"""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    four = np.load(tmp_path / "four.npz")
+    np.testing.assert_array_equal(four["status"], run16.status)
+    np.testing.assert_array_equal(four["values"], run16.values)
+    for name in ("deployment_time", "min_tension", "rate_at_end"):
+        np.testing.assert_allclose(
+            four[name], getattr(run16, name), rtol=1e-12, atol=1e-12
+        )
+
+
+def _case_with(default_dict, *dispersions):
+    default_dict["dispersions"] = list(dispersions)
+    return dj.case_from_dict(default_dict)
+
+
+def test_truncated_normal_draws_stay_in_range_and_follow_scipy(default_dict):
+    # vehicle.mass must be > 0: N(800, 600^2) is truncated there, never clipped.
+    case = _case_with(
+        default_dict,
+        {"parameter": "vehicle.mass", "distribution": "normal", "std": 600.0},
+        {
+            "parameter": "bag.wake_factor",
+            "distribution": "truncated_normal",
+            "std": 0.2,
+            "low": 0.2,
+            "high": 0.35,
+        },
+        {
+            "parameter": "parachute.sections[1].pressure_parameter",
+            "distribution": "lognormal",
+            "relative_std": 0.3,
+        },
+    )
+    drawn = dj.draw_samples(case, np.arange(20000), seed=11)
+    mass = drawn["vehicle.mass"]
+    assert mass.min() > 0
+    truncated = stats.truncnorm((0 - 800) / 600, np.inf, loc=800, scale=600)
+    assert stats.kstest(mass, truncated.cdf).pvalue > 1e-3
+    wake = drawn["bag.wake_factor"]
+    assert wake.min() >= 0.2 and wake.max() <= 0.35
+    expected = stats.truncnorm(
+        (0.2 - 0.3) / 0.2, (0.35 - 0.3) / 0.2, loc=0.3, scale=0.2
+    )
+    assert stats.kstest(wake, expected.cdf).pvalue > 1e-3
+    k = drawn["parachute.sections[1].pressure_parameter"]
+    s = np.sqrt(np.log1p(0.3**2))
+    assert stats.kstest(k, stats.lognorm(s, scale=0.10).cdf).pvalue > 1e-3
+    assert np.std(k) / np.mean(k) == pytest.approx(0.3, rel=0.05)
+
+
+def test_known_failure_probability_is_inside_the_interval(default_dict):
+    # Only the ejection velocity is dispersed, uniformly on [35, 45] m/s: the lines
+    # go slack exactly when it is below the minimum velocity v*, so
+    # P(slack) = (v* - 35) / 10, with v* from the independent scipy reference model.
+    reference = json.loads(json.dumps(default_dict))
+
+    def margin(v):
+        reference["mortar"]["ejection_velocity"] = v
+        return reference_simulate(reference)["min_tension"]
+
+    v_star = brentq(margin, 35.0, 45.0, xtol=1e-10)
+    p = (v_star - 35.0) / 10.0
+    case = _case_with(
+        default_dict,
+        {
+            "parameter": "mortar.ejection_velocity",
+            "distribution": "uniform",
+            "low": 35.0,
+            "high": 45.0,
+        },
+    )
+    result = dj.monte_carlo(case, 400, seed=1, chunk_size=200)
+    estimate = result.failure_probability()["slack"]
+    lo, hi = estimate["ci95"]
+    assert lo < p < hi
+    # Each sample's verdict agrees with the threshold.
+    velocity = result.values[:, 0]
+    far = np.abs(velocity - v_star) > 1e-6
+    np.testing.assert_array_equal(
+        result.failures()["slack"][far], velocity[far] < v_star
+    )
+
+
+def test_wilson_interval_coverage():
+    rng = np.random.default_rng(0)
+    for p, n in ((0.01, 200), (0.1, 100), (0.5, 50)):
+        hits = 0
+        trials = 2000
+        for k in rng.binomial(n, p, size=trials):
+            lo, hi = dj.wilson_interval(int(k), n)
+            hits += lo <= p <= hi
+        assert hits / trials > 0.92, (p, n, hits / trials)
+    lo, hi = dj.wilson_interval(0, 1000)
+    z = 1.959963984540054
+    assert lo == 0.0 and hi == pytest.approx(z * z / (1000 + z * z))
+
+
+def test_montecarlo_cli_json_csv_and_plot(capsys, tmp_path):
+    csv_path, plot = tmp_path / "samples.csv", tmp_path / "mc.png"
+    args = ["montecarlo", "-n", str(N), "--seed", "3", "--chunk-size", str(CHUNK)]
+    assert main([*args, "--json", "--samples", str(csv_path), "--plot", str(plot)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= {
+        "samples",
+        "seed",
+        "outcomes",
+        "failure_probability",
+        "quantiles",
+        "worst",
+        "throughput",
+    }
+    assert out["samples"] == N and out["seed"] == 3
+    assert sum(out["outcomes"].values()) == N
+    assert set(out["failure_probability"]) == {"any", "slack", "stall", "late"}
+    for value in out["failure_probability"].values():
+        assert value["ci95"][0] <= value["estimate"] <= value["ci95"][1]
+    assert set(out["quantiles"]) == {"min_tension", "deployment_time", "rate_at_end"}
+    assert set(out["quantiles"]["min_tension"]) == {"p01", "p05", "p50", "p95", "p99"}
+    header, *rows = csv_path.read_text().splitlines()
+    parameters = [
+        d["parameter"] for d in tomllib.loads(DISPERSED.read_text())["dispersions"]
+    ]
+    assert header.split(",") == [
+        "index",
+        *parameters,
+        "status",
+        "deployment_time",
+        "min_tension",
+        "rate_at_end",
+    ]
+    assert len(rows) == N
+    assert plot.stat().st_size > 10_000
+
+
+def test_montecarlo_cli_bad_input_exits_2(capsys):
+    from conftest import DEFAULT_CASE
+
+    assert main(["montecarlo", str(DEFAULT_CASE)]) == 2
+    assert "no [[dispersions]]" in capsys.readouterr().err
+    assert main(["montecarlo", "-n", "0"]) == 2
+    assert "-n: must be >= 1" in capsys.readouterr().err
