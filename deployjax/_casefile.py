@@ -450,16 +450,18 @@ def _check_atmosphere(value: Any) -> tuple[str, dict]:
     return model, _check_table(path, value, keys, extra={"model"})
 
 
-def _check_sections(value: Any) -> list[dict]:
-    path = "parachute.sections"
+def _check_array_of_tables(path: str, value: Any) -> None:
     if not isinstance(value, list | tuple) or not all(
         isinstance(s, Mapping) for s in value
     ):
         raise CaseError(
-            path,
-            f"expected an array of tables ([[parachute.sections]]), got "
-            f"{_describe(value)}",
+            path, f"expected an array of tables ([[{path}]]), got {_describe(value)}"
         )
+
+
+def _check_sections(value: Any) -> list[dict]:
+    path = "parachute.sections"
+    _check_array_of_tables(path, value)
     if len(value) == 0:
         raise CaseError(path, "a parachute needs at least one section")
     sections = []
@@ -498,14 +500,7 @@ def _check_optimize(value: Any, case: Case, model: str) -> OptimizeSettings:
     path = "optimize"
     checked = _check_table(path, value, OPTIMIZE_KEYS, extra={"variables"})
     entries = value.get("variables", [])
-    if not isinstance(entries, list | tuple) or not all(
-        isinstance(e, Mapping) for e in entries
-    ):
-        raise CaseError(
-            f"{path}.variables",
-            "expected an array of tables ([[optimize.variables]]), got "
-            f"{_describe(entries)}",
-        )
+    _check_array_of_tables(f"{path}.variables", entries)
     known = parameter_paths(case, system="all")
     variables = []
     first_with_parameter: dict[str, int] = {}
@@ -568,13 +563,7 @@ def _check_dispersions(value: Any, case: Case, model: str) -> tuple:
     from ._paths import parameter_paths  # _paths imports this module
 
     path = "dispersions"
-    if not isinstance(value, list | tuple) or not all(
-        isinstance(e, Mapping) for e in value
-    ):
-        raise CaseError(
-            path,
-            f"expected an array of tables ([[dispersions]]), got {_describe(value)}",
-        )
+    _check_array_of_tables(path, value)
     known = parameter_paths(case, system="all")
     out = []
     first: dict[str, int] = {}
@@ -835,7 +824,7 @@ def _plain(value: Any, path: str) -> Any:
             if not field.init:  # not a case-file key
                 continue
             item = getattr(value, field.name)
-            if item is not None:
+            if item is not None and not (isinstance(item, tuple) and not item):
                 out[field.name] = _plain(item, _join(path, field.name))
         return out
     if isinstance(value, tuple | list):

@@ -253,6 +253,15 @@ def _cmd_minimum(args, context) -> int:
     return 0
 
 
+def _add_max_iterations(parser) -> None:
+    parser.add_argument(
+        "--max-iterations",
+        type=_positive_int,
+        default=400,
+        help="most optimizer iterations per system (default 400)",
+    )
+
+
 def register(commands, context) -> None:
     """Add ``minimum``, ``optimize`` and ``trade`` to the ``deployjax`` command line."""
     from ._trade import SWEEPS
@@ -275,12 +284,7 @@ def register(commands, context) -> None:
     optimize.add_argument(
         "--plot", metavar="FILE", help="write a convergence plot (PNG, PDF, SVG)"
     )
-    optimize.add_argument(
-        "--max-iterations",
-        type=_positive_int,
-        default=400,
-        help="most iterations (default 400)",
-    )
+    _add_max_iterations(optimize)
     optimize.set_defaults(func=lambda args: _cmd_optimize(args, context))
 
     trade = commands.add_parser(
@@ -305,12 +309,7 @@ def register(commands, context) -> None:
         choices=list(SWEEPS),
         help="also sweep a parameter (repeatable)",
     )
-    trade.add_argument(
-        "--max-iterations",
-        type=_positive_int,
-        default=400,
-        help="most iterations per system (default 400)",
-    )
+    _add_max_iterations(trade)
     trade.set_defaults(func=lambda args: _cmd_trade(args, context))
 
     minimum = commands.add_parser(

@@ -91,6 +91,7 @@ EXPECTED_DEFAULT = {
         "max_reaction_load": 20000.0,
     },
     "simulation": {"time_limit": 20.0, "rtol": 1e-8, "atol": 1e-8, "max_steps": 1024},
+    "optimize": {"structure_weight_per_reaction_load": 0.001},
 }
 
 

@@ -31,7 +31,18 @@ def _run(*args):
     )
 
 
-@pytest.mark.parametrize("command", [[], ["simulate"], ["sensitivities"]])
+@pytest.mark.parametrize(
+    "command",
+    [
+        [],
+        ["simulate"],
+        ["sensitivities"],
+        ["montecarlo"],
+        ["optimize"],
+        ["trade"],
+        ["minimum"],
+    ],
+)
 def test_help(command):
     done = _run(*command, "--help")
     assert done.returncode == 0

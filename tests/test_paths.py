@@ -71,6 +71,7 @@ COMMON_TAIL = [
     "simulation.time_limit",
     "simulation.rtol",
     "simulation.atol",
+    "optimize.structure_weight_per_reaction_load",
 ]
 
 
