@@ -6,6 +6,11 @@ import jax
 # checked against finite differences). Enabled before any array is created.
 jax.config.update("jax_enable_x64", True)
 
+from ._distributed import initialize_from_environment
+
+# Several processes: DEPLOYJAX_COORDINATOR etc. (before any array is created).
+initialize_from_environment()
+
 from ._atmosphere import AbstractAtmosphere as AbstractAtmosphere
 from ._atmosphere import ConstantAtmosphere as ConstantAtmosphere
 from ._atmosphere import MarsAtmosphere as MarsAtmosphere

@@ -135,6 +135,10 @@ def _cmd_montecarlo(args) -> int:
         )
     finally:
         bar.close()
+    import jax
+
+    if jax.process_index() != 0:
+        return 0  # under jax.distributed, process 0 reports the combined result
     if args.samples:
         result.write_csv(args.samples)
     if args.plot:
@@ -535,6 +539,12 @@ def _parser() -> argparse.ArgumentParser:
             "devices, and report outcome counts, failure probabilities (slack lines, "
             "stall, late full stretch) with 95 %% Wilson intervals, quantiles and the "
             "worst samples. Without CASE: the built-in dispersed default case."
+        ),
+        epilog=(
+            "Several processes (one per host or GPU, jax.distributed): run the same "
+            "command in each with DEPLOYJAX_COORDINATOR=host:port (process 0's), "
+            "DEPLOYJAX_NUM_PROCESSES=N and DEPLOYJAX_PROCESS_ID=i set; each simulates "
+            "its share of the chunks and process 0 prints the combined result."
         ),
     )
     add_case_arguments(montecarlo)

@@ -279,6 +279,34 @@ class MonteCarloResult:
                 )
 
 
+def _gather(outputs, samples: int, chunk: int, processes: int) -> list[np.ndarray]:
+    """Every process's chunks, in sample order, on every process (exact: the
+    per-sample results themselves are exchanged, by ``process_allgather``)."""
+    if processes == 1:
+        return [np.concatenate(parts)[:samples] for parts in zip(*outputs, strict=True)]
+    from jax.experimental import multihost_utils
+
+    total = -(-samples // chunk)
+    rounds = -(-total // processes)  # chunks per process, the last ones padded
+    local = []
+    for parts in zip(*outputs, strict=True):
+        stacked = np.stack(parts) if parts else None
+        padded = np.zeros((rounds, *parts[0].shape), parts[0].dtype)
+        padded[: len(parts)] = stacked
+        local.append(padded)
+    from ._distributed import stdout_to_stderr
+
+    with stdout_to_stderr():  # gloo's messages
+        gathered = multihost_utils.process_allgather(local)  # (processes, rounds, ...)
+    ordered = []
+    for array in gathered:
+        array = np.asarray(array)
+        # chunk k was run by process k % P as its (k // P)-th chunk
+        chunks = [array[k % processes, k // processes] for k in range(total)]
+        ordered.append(np.concatenate(chunks)[:samples])
+    return ordered
+
+
 def monte_carlo(
     case: Case,
     samples: int,
@@ -301,7 +329,15 @@ def monte_carlo(
             every sample in a chunk for the minimum tension).
         devices: the devices to shard each chunk over (default: all local
             devices, ``jax.local_devices()``).
-        callback: called with (samples done, samples) after each chunk.
+        callback: called with (samples done by this process, samples) after each
+            chunk.
+
+    Under ``jax.distributed`` (several processes, e.g. one per host), process p runs
+    chunks p, p + P, ... on its own local devices, and the per-sample results are
+    gathered on every process (``process_allgather``), so the result is the same
+    as one process's. On CPU the processes need the gloo collectives
+    (``jax.config.update("jax_cpu_collectives_implementation", "gloo")`` before
+    ``jax.distributed.initialize``; the command line does this).
     """
     if samples < 1:
         raise ValueError(f"samples must be >= 1, got {samples}")
@@ -318,26 +354,33 @@ def monte_carlo(
     lows, highs = _physical_bounds(case)
     key = jax.random.key(seed)
     base = canonical_case(_strip(case))
+    # Several processes (jax.distributed): process p runs chunks p, p + P, ...
+    processes, process = jax.process_count(), jax.process_index()
+    chunks = range(process, -(-samples // chunk), processes)
     outputs = []
     start = time.perf_counter()
     compile_time = 0.0
-    for first in range(0, samples, chunk):
-        indices = np.arange(first, first + chunk)
-        indices = np.minimum(indices, samples - 1)  # pad the last chunk
+    done = 0
+    for k in chunks:
+        first = k * chunk
+        indices = np.minimum(np.arange(first, first + chunk), samples - 1)  # padded
         indices = jax.device_put(jnp.asarray(indices), sharding)
         out = jax.device_get(
             _run_chunk(indices, key, base, case.dispersions, lows, highs)
         )
-        count = min(chunk, samples - first)
-        outputs.append([np.asarray(o)[:count] for o in out])
-        if first == 0:
+        outputs.append([np.asarray(o) for o in out])
+        if not compile_time:
             compile_time = time.perf_counter() - start
+        done += min(chunk, samples - first)
         if callback is not None:
-            callback(first + count, samples)
+            callback(done, samples)
+    if not outputs:  # more processes than chunks: chunk 0 gives the shapes only
+        indices = jax.device_put(jnp.zeros(chunk, int), sharding)
+        out = _run_chunk(indices, key, base, case.dispersions, lows, highs)
+        outputs.append([np.asarray(o) for o in jax.device_get(out)])
+    fields = _gather(outputs, samples, chunk, processes)
     elapsed = time.perf_counter() - start
-    values, status, deployment_time, min_tension, rate_at_end = (
-        np.concatenate(parts) for parts in zip(*outputs, strict=True)
-    )
+    values, status, deployment_time, min_tension, rate_at_end = fields
     return MonteCarloResult(
         seed=seed,
         system=case.deployment.system,

@@ -229,3 +229,50 @@ def test_montecarlo_cli_bad_input_exits_2(capsys):
     assert "no [[dispersions]]" in capsys.readouterr().err
     assert main(["montecarlo", "-n", "0"]) == 2
     assert "-n: must be >= 1" in capsys.readouterr().err
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_give_the_same_results(run16, tmp_path):
+    # jax.distributed with 2 processes on localhost (gloo collectives on CPU): each
+    # runs its share of the chunks; process 0 writes the combined samples.
+    port = _free_port()
+    common = ["-n", str(N), "--seed", "3", "--chunk-size", str(CHUNK)]
+    csv_path = tmp_path / "two.csv"
+    runs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "deployjax", "montecarlo", *common]
+            + ["--json", "--samples", str(csv_path)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=dict(
+                os.environ,
+                DEPLOYJAX_NO_CACHE="1",
+                DEPLOYJAX_COORDINATOR=f"localhost:{port}",
+                DEPLOYJAX_NUM_PROCESSES="2",
+                DEPLOYJAX_PROCESS_ID=str(i),
+            ),
+        )
+        for i in range(2)
+    ]
+    outs = [r.communicate(timeout=600) for r in runs]
+    for r, (_, err) in zip(runs, outs, strict=True):
+        assert r.returncode == 0, err[-3000:]
+    assert outs[1][0] == ""  # only process 0 reports
+    combined = json.loads(outs[0][0])
+    assert combined["samples"] == N
+    assert combined["outcomes"] == run16.outcomes()
+    rows = [line.split(",") for line in csv_path.read_text().splitlines()[1:]]
+    values = np.array(
+        [[float(x) for x in row[1 : 1 + run16.values.shape[1]]] for row in rows]
+    )
+    np.testing.assert_array_equal(values, run16.values)
+    min_tension = np.array([float(row[-2]) for row in rows])
+    np.testing.assert_allclose(min_tension, run16.min_tension, rtol=1e-12, atol=1e-12)
