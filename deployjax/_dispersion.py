@@ -43,10 +43,22 @@ def _inside(u, low_p, high_p):
     return low_p + u * (high_p - low_p)
 
 
+#: A standardised bound beyond which the normal CDF is 0 or 1 in float64.
+_FAR = 40.0
+
+
+def _standardised(bound, mean, std, infinite):
+    """(bound - mean) / std, with an infinite bound replaced by -+_FAR *before* the
+    division (a double where: its derivative is 0, not NaN)."""
+    finite = jnp.isfinite(bound)
+    value = (jnp.where(finite, bound, mean) - mean) / std
+    return jnp.where(finite, jnp.clip(value, -_FAR, _FAR), infinite)
+
+
 def _truncated_normal(u, mean, std, low, high):
     """Inverse CDF of N(mean, std^2) conditioned on [low, high] (either infinite)."""
-    low_p = ndtr((low - mean) / std)
-    high_p = ndtr((high - mean) / std)
+    low_p = ndtr(_standardised(low, mean, std, -_FAR))
+    high_p = ndtr(_standardised(high, mean, std, _FAR))
     value = mean + std * ndtri(_inside(u, low_p, high_p))
     return jnp.clip(value, low, high)
 
@@ -150,12 +162,12 @@ class LognormalDispersion(AbstractDispersion):
 
     def draw(self, u, nominal, low, high):
         s = jnp.sqrt(jnp.log1p(self.relative_std**2))
-        safe_low = jnp.where(low > 0, low, 1.0)
-        z_low = jnp.where(low > 0, jnp.log(safe_low / nominal) / s, -jnp.inf)
+        positive, finite = low > 0, jnp.isfinite(high)
+        z_low = jnp.where(
+            positive, jnp.log(jnp.where(positive, low, nominal) / nominal) / s, -jnp.inf
+        )
         z_high = jnp.where(
-            jnp.isfinite(high),
-            jnp.log(jnp.where(jnp.isfinite(high), high, 1.0) / nominal) / s,
-            jnp.inf,
+            finite, jnp.log(jnp.where(finite, high, nominal) / nominal) / s, jnp.inf
         )
         z = _truncated_normal(u, 0.0, 1.0, z_low, z_high)
         return jnp.clip(nominal * jnp.exp(s * z), low, high)

@@ -30,7 +30,9 @@ from ._status import STATUS_NAMES, Status
 __all__ = [
     "FAILURE_MODES",
     "MonteCarloResult",
+    "SMOOTHING",
     "draw_samples",
+    "failure_sensitivity",
     "monte_carlo",
     "wilson_interval",
 ]
@@ -395,3 +397,139 @@ def monte_carlo(
         elapsed=elapsed,
         compile_time=compile_time,
     )
+
+
+#: Default widths of the smoothed failure indicators: tension (N), missing length
+#: (m), lateness (s).
+SMOOTHING: dict[str, float] = {"slack": 20.0, "stall": 0.5, "late": 0.02}
+
+
+def _smooth_failure(result, case, smoothing):
+    """Smoothed indicators of slack lines (logistic in min T_V - ``min_tension``),
+    stall (1 - exp(-(missing length / width)^2)) and lateness (logistic in the
+    time past ``max_deployment_time``), and their union 1 - prod(1 - s), for one
+    sample; widths ``smoothing``."""
+    constraints = case.constraints
+    slack = jax.nn.sigmoid(
+        (constraints.min_tension - result.min_tension) / smoothing["slack"]
+    )
+    # Stall: 1 - exp(-(missing length / width)^2), exactly 0 at full stretch.
+    short = jnp.maximum(case.parachute.total_length - result.deployed_length, 0.0)
+    stall = -jnp.expm1(-((short / smoothing["stall"]) ** 2))
+    late = jax.nn.sigmoid(
+        (result.deployment_time - constraints.max_deployment_time) / smoothing["late"]
+    )
+    union = 1.0 - (1.0 - slack) * (1.0 - stall) * (1.0 - late)
+    return jnp.stack([union, slack, stall, late])
+
+
+def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing):
+    """Weighted sums of the smoothed indicators over a chunk, as a function of x."""
+
+    def total(x):
+        changed = set_parameters(case, {p: x[i] for i, p in enumerate(paths)})
+        dispersions = changed.dispersions
+        base = _strip(changed)
+        names = [d.parameter for d in dispersions]
+
+        def one(index):
+            values = _draw(index, key, base, dispersions, lows, highs)
+            sample = set_parameters(base, {p: values[j] for j, p in enumerate(names)})
+            result = simulate_case(sample, save_series=False)
+            return _smooth_failure(result, sample, smoothing)
+
+        return jnp.sum(jax.vmap(one)(indices) * weights[:, None], axis=0)
+
+    return total
+
+
+@eqx.filter_jit
+def _smooth_chunk(x, paths, indices, weights, key, case, lows, highs, smoothing):
+    """The chunk's sums and their Jacobian in x (reverse mode: under vmap, forward
+    mode's event JVPs meet NaN in the lanes whose event does not fire)."""
+    total = _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing)
+    return total(x), jax.jacrev(total)(x)
+
+
+@eqx.filter_jit
+def _smooth_chunk_value(x, paths, indices, weights, key, case, lows, highs, smoothing):
+    total = _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing)
+    return total(x), jnp.zeros((len(FAILURE_MODES), len(paths)))
+
+
+def failure_sensitivity(
+    case: Case,
+    parameters,
+    samples: int,
+    *,
+    seed: int = 0,
+    chunk_size: int = 512,
+    smoothing: dict[str, float] | None = None,
+    gradient: bool = True,
+) -> dict:
+    """d P(failure) / d parameter by differentiating smoothed failure indicators
+    over a fixed set of draws (common random numbers: samples 0 .. samples - 1 of
+    ``seed``, as :func:`monte_carlo` draws them).
+
+    Args:
+        case: a case with ``[[dispersions]]``.
+        parameters: paths to differentiate with respect to: any numeric parameter,
+            including the dispersions' own settings (``"dispersions[0].std"``).
+        samples: the number of draws.
+        seed: the seed.
+        chunk_size: samples per compiled batch.
+        smoothing: widths of the logistic indicators, as :data:`SMOOTHING` (slack:
+            N of tension below ``min_tension``; stall: m of missing length; late: s
+            past ``max_deployment_time``). Narrower is less biased and noisier.
+        gradient: ``False`` for the smoothed probabilities only (a cheaper compiled
+            function, e.g. for finite differences).
+
+    Returns:
+        ``{"smoothed": {mode: P}, "gradient": {mode: {path: dP/dp}}}`` for the modes
+        ``any``, ``slack``, ``stall``, ``late``. The smoothed probabilities differ
+        from :func:`monte_carlo`'s counts by the smoothing bias; the gradient is the
+        exact derivative of the smoothed estimate (checked against central
+        differences with the same draws).
+    """
+    if not case.dispersions:
+        raise ValueError("the case has no [[dispersions]] to draw from")
+    parameters = tuple(parameters)
+    smoothing = {**SMOOTHING, **(smoothing or {})}
+    full = canonical_case(case)
+    x = jnp.asarray([float(get_parameter(full, p)) for p in parameters])
+    lows, highs = _physical_bounds(case)
+    key = jax.random.key(seed)
+    chunk = min(chunk_size, samples)
+    value = np.zeros(len(FAILURE_MODES))
+    jacobian = np.zeros((len(FAILURE_MODES), len(parameters)))
+    widths = {k: jnp.asarray(v, float) for k, v in smoothing.items()}
+    for first in range(0, samples, chunk):
+        indices = np.minimum(np.arange(first, first + chunk), samples - 1)
+        weights = (np.arange(first, first + chunk) < samples).astype(float)
+        v, j = (_smooth_chunk if gradient else _smooth_chunk_value)(
+            x,
+            parameters,
+            jnp.asarray(indices),
+            jnp.asarray(weights),
+            key,
+            full,
+            lows,
+            highs,
+            widths,
+        )
+        value += np.asarray(v)
+        jacobian += np.asarray(j)
+    value /= samples
+    jacobian /= samples
+    return {
+        "samples": samples,
+        "seed": seed,
+        "smoothing": smoothing,
+        "smoothed": dict(zip(FAILURE_MODES, map(float, value), strict=True)),
+        "gradient": {
+            mode: dict(zip(parameters, map(float, jacobian[m]), strict=True))
+            for m, mode in enumerate(FAILURE_MODES)
+        }
+        if gradient
+        else None,
+    }

@@ -276,3 +276,42 @@ def test_two_processes_give_the_same_results(run16, tmp_path):
     np.testing.assert_array_equal(values, run16.values)
     min_tension = np.array([float(row[-2]) for row in rows])
     np.testing.assert_allclose(min_tension, run16.min_tension, rtol=1e-12, atol=1e-12)
+
+
+def test_failure_probability_sensitivity(default_dict):
+    # Ejection velocity ~ N(40, 1.5^2): the lines go slack below v* = 38.904 m/s,
+    # so P = Phi(z), z = (v* - v0) / sigma, with dP/dv0 = -phi(z) / sigma and
+    # dP/dsigma = -phi(z) z / sigma. The smoothed estimate's exact derivative is
+    # checked against central differences with the same draws, and against those.
+    default_dict["mortar"]["ejection_velocity"] = 40.0
+    default_dict["dispersions"] = [
+        {"parameter": "mortar.ejection_velocity", "distribution": "normal", "std": 1.5}
+    ]
+    case = dj.case_from_dict(default_dict)
+    paths = ["mortar.ejection_velocity", "dispersions[0].std"]
+    n, seed = 240, 2
+    result = dj.failure_sensitivity(case, paths, n, seed=seed)
+    gradient = result["gradient"]["slack"]
+    for path in paths:
+        value = float(dj.get_parameter(case, path))
+        h = 1e-4 * value
+        up, down = (
+            dj.failure_sensitivity(
+                dj.set_parameter(case, path, value + s * h),
+                paths,
+                n,
+                seed=seed,
+                gradient=False,
+            )["smoothed"]["slack"]
+            for s in (1, -1)
+        )
+        assert gradient[path] == pytest.approx((up - down) / (2 * h), rel=1e-4), path
+    v_star = 38.903911130855256  # test_minimum checks it against the reference
+    z = (v_star - 40.0) / 1.5
+    assert result["smoothed"]["slack"] == pytest.approx(stats.norm.cdf(z), abs=0.05)
+    assert gradient[paths[0]] == pytest.approx(-stats.norm.pdf(z) / 1.5, rel=0.2)
+    assert gradient[paths[1]] == pytest.approx(-stats.norm.pdf(z) * z / 1.5, rel=0.35)
+    # The smoothed probabilities are close to the counts of the same draws.
+    counted = dj.monte_carlo(case, n, seed=seed).failure_probability()
+    for mode, smoothed in result["smoothed"].items():
+        assert smoothed == pytest.approx(counted[mode]["estimate"], abs=0.05), mode
