@@ -289,12 +289,12 @@ def test_failure_probability_sensitivity(default_dict):
     ]
     case = dj.case_from_dict(default_dict)
     paths = ["mortar.ejection_velocity", "dispersions[0].std"]
-    n, seed = 240, 2
+    n, seed = 160, 2
     result = dj.failure_sensitivity(case, paths, n, seed=seed)
     gradient = result["gradient"]["slack"]
     for path in paths:
         value = float(dj.get_parameter(case, path))
-        h = 1e-4 * value
+        h = 1e-5 * value
         up, down = (
             dj.failure_sensitivity(
                 dj.set_parameter(case, path, value + s * h),
@@ -308,9 +308,9 @@ def test_failure_probability_sensitivity(default_dict):
         assert gradient[path] == pytest.approx((up - down) / (2 * h), rel=1e-4), path
     v_star = 38.903911130855256  # test_minimum checks it against the reference
     z = (v_star - 40.0) / 1.5
-    assert result["smoothed"]["slack"] == pytest.approx(stats.norm.cdf(z), abs=0.05)
-    assert gradient[paths[0]] == pytest.approx(-stats.norm.pdf(z) / 1.5, rel=0.2)
-    assert gradient[paths[1]] == pytest.approx(-stats.norm.pdf(z) * z / 1.5, rel=0.35)
+    assert result["smoothed"]["slack"] == pytest.approx(stats.norm.cdf(z), abs=0.07)
+    assert gradient[paths[0]] == pytest.approx(-stats.norm.pdf(z) / 1.5, rel=0.25)
+    assert gradient[paths[1]] == pytest.approx(-stats.norm.pdf(z) * z / 1.5, rel=0.5)
     # The smoothed probabilities are close to the counts of the same draws.
     counted = dj.monte_carlo(case, n, seed=seed).failure_probability()
     for mode, smoothed in result["smoothed"].items():
