@@ -8,6 +8,8 @@ Field names are the case file's keys: the leaf ``case.vehicle.mass`` is the
 parameter path ``vehicle.mass``.
 """
 
+import dataclasses
+
 import equinox as eqx
 
 from ._atmosphere import AbstractAtmosphere
@@ -111,6 +113,20 @@ class Case(eqx.Module):
     def system(self) -> AbstractExtractionSystem:
         """The extraction system named by ``deployment.system``."""
         return getattr(self, self.deployment.system)
+
+    def without_study_settings(self) -> "Case":
+        """The case without its ``[[optimize.variables]]`` and ``[[dispersions]]``.
+
+        Those entries carry static strings (parameter paths, distributions), so they
+        are part of the pytree *structure*: a function jitted for a case would
+        compile again for every set of them although the simulation never reads
+        them. The optimizer and Monte-Carlo runs compile for this stripped case and
+        apply the design or the draws by parameter path. The structural allowance
+        ``optimize.structure_weight_per_reaction_load`` (an array leaf) is kept.
+        """
+        settings = OptimizeSettings(self.optimize.structure_weight_per_reaction_load)
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return Case(**{**fields, "optimize": settings, "dispersions": ()})
 
     def with_system(self, system: str) -> "Case":
         """The same case run with another extraction system (its table must exist)."""

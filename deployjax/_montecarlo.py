@@ -79,17 +79,6 @@ def _physical_bounds(case: Case) -> tuple[np.ndarray, np.ndarray]:
     return np.array(lows), np.array(highs)
 
 
-def _strip(case: Case) -> Case:
-    """The case without its dispersions (static structure the simulation ignores)."""
-    return Case(
-        **{
-            f.name: getattr(case, f.name)
-            for f in dataclasses.fields(case)
-            if f.name != "dispersions"
-        }
-    )
-
-
 def _draw(index, key, case, dispersions, lows, highs):
     sample_key = jax.random.fold_in(key, index)
     values = []
@@ -133,7 +122,7 @@ def draw_samples(case: Case, indices, seed: int = 0) -> dict[str, np.ndarray]:
     values = _draw_batch(
         jnp.asarray(indices),
         jax.random.key(seed),
-        canonical_case(_strip(case)),
+        canonical_case(case.without_study_settings()),
         case.dispersions,
         lows,
         highs,
@@ -355,7 +344,7 @@ def monte_carlo(
     sharding = NamedSharding(mesh, PartitionSpec("samples"))
     lows, highs = _physical_bounds(case)
     key = jax.random.key(seed)
-    base = canonical_case(_strip(case))
+    base = canonical_case(case.without_study_settings())
     # Several processes (jax.distributed): process p runs chunks p, p + P, ...
     processes, process = jax.process_count(), jax.process_index()
     chunks = range(process, -(-samples // chunk), processes)
@@ -429,7 +418,7 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing)
     def total(x):
         changed = set_parameters(case, {p: x[i] for i, p in enumerate(paths)})
         dispersions = changed.dispersions
-        base = _strip(changed)
+        base = changed.without_study_settings()
         names = [d.parameter for d in dispersions]
 
         def one(index):

@@ -44,7 +44,6 @@ from deployjax import (
     STANDARD_GRAVITY,
     Case,
     DesignVariable,
-    OptimizeSettings,
     get_parameter,
     reaction_load,
     set_parameters,
@@ -198,11 +197,9 @@ class _Problem:
 
     def __init__(self, case: Case, variables: tuple[DesignVariable, ...]):
         self.original = case
-        # The [[optimize.variables]] entries are static structure of the case: drop
-        # them from what the compiled functions see, so that a case's extra variables
-        # do not recompile the simulation (the design is set by path below).
-        settings = OptimizeSettings(case.optimize.structure_weight_per_reaction_load)
-        self.case = canonical_case(eqx.tree_at(lambda c: c.optimize, case, settings))
+        # Compile for the case without its study settings (static structure the
+        # simulation does not read); the design is set by path.
+        self.case = canonical_case(case.without_study_settings())
         self.paths = tuple(v.parameter for v in variables)
         self.lows = np.array([float(v.low) for v in variables])
         self.highs = np.array([float(v.high) for v in variables])
@@ -407,6 +404,11 @@ def optimize_design(
 
     z = _polish(problem, z, multipliers)
     margins = problem.verify(z)
+    if _feasible(margins) and best_feasible:
+        # Keep the polished design unless a feasible iterate was lighter.
+        lightest, z_lightest = best_feasible[0]
+        if lightest < float(objective(problem.designed_case(z))) * (1 - 1e-9):
+            z, margins = z_lightest, problem.verify(z_lightest)
     if not _feasible(margins) and best_feasible:
         z = _bisect_to_feasible(problem, z, best_feasible[0][1])
         margins = problem.verify(z)
