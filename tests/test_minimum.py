@@ -75,42 +75,47 @@ def test_drogue_minimum_is_bound_by_deployment_time(default_dict):
     assert design.value == pytest.approx(expected, rel=1e-6)
 
 
-def test_sensitivities_match_re_solved_minima(default_dict):
-    case = dj.case_from_dict(default_dict, system="drogue")
-    design = minimum_design(case)
-    for path in ("vehicle.mass", "constraints.max_deployment_time", "bag.wake_factor"):
+def _check_ift(case, variable, paths, rel=1e-4):
+    """IFT sensitivities of the minimum against central differences of re-solved
+    minima (relative tolerance ``rel``)."""
+    design = minimum_design(case, variable=variable)
+    for path in paths:
         p = float(dj.get_parameter(case, path))
-        step = 1e-4 * p
+        step = 1e-4 * (abs(p) or 1.0)
         plus = minimum_design(
-            dj.set_parameter(case, path, p + step), sensitivities=False
+            dj.set_parameter(case, path, p + step),
+            variable=variable,
+            sensitivities=False,
         )
         minus = minimum_design(
-            dj.set_parameter(case, path, p - step), sensitivities=False
+            dj.set_parameter(case, path, p - step),
+            variable=variable,
+            sensitivities=False,
         )
         fd = (plus.value - minus.value) / (2 * step)
-        assert design.sensitivities[path] == pytest.approx(fd, rel=1e-4), path
+        assert design.sensitivities[path] == pytest.approx(fd, rel=rel), path
+    return design
+
+
+def test_sensitivities_match_re_solved_minima(default_dict):
+    case = dj.case_from_dict(default_dict, system="drogue")
+    design = _check_ift(
+        case,
+        None,
+        ("vehicle.mass", "constraints.max_deployment_time", "bag.wake_factor"),
+    )
+    assert design.binding == "deployment_time"
 
 
 def test_min_tension_sensitivities_match_re_solved_minima(default_dict):
     # The mortar's minimum is bound by min_tension: the other IFT branch.
     case = dj.case_from_dict(default_dict)
-    design = minimum_design(case)
+    design = _check_ift(
+        case,
+        None,
+        ("vehicle.mass", "constraints.min_tension", "parachute.sections[0].friction"),
+    )
     assert design.binding == "min_tension"
-    for path in (
-        "vehicle.mass",
-        "constraints.min_tension",
-        "parachute.sections[0].friction",
-    ):
-        p = float(dj.get_parameter(case, path))
-        step = 1e-4 * max(abs(p), 1.0)
-        plus = minimum_design(
-            dj.set_parameter(case, path, p + step), sensitivities=False
-        )
-        minus = minimum_design(
-            dj.set_parameter(case, path, p - step), sensitivities=False
-        )
-        fd = (plus.value - minus.value) / (2 * step)
-        assert design.sensitivities[path] == pytest.approx(fd, rel=1e-4), path
 
 
 def test_rocket_minimum_and_lower_bound(default_dict):
@@ -160,28 +165,6 @@ def test_cli_minimum_text_and_bad_variable(capsys):
     )
     assert bad.returncode == 2 and "vehicle.mas" in bad.stderr
     assert "Traceback" not in bad.stderr
-
-
-def _check_ift(case, variable, paths, rel=1e-4):
-    """IFT sensitivities of the minimum against central differences of re-solved
-    minima (relative tolerance ``rel``)."""
-    design = minimum_design(case, variable=variable)
-    for path in paths:
-        p = float(dj.get_parameter(case, path))
-        step = 1e-4 * abs(p)
-        plus = minimum_design(
-            dj.set_parameter(case, path, p + step),
-            variable=variable,
-            sensitivities=False,
-        )
-        minus = minimum_design(
-            dj.set_parameter(case, path, p - step),
-            variable=variable,
-            sensitivities=False,
-        )
-        fd = (plus.value - minus.value) / (2 * step)
-        assert design.sensitivities[path] == pytest.approx(fd, rel=rel), path
-    return design
 
 
 def test_reaction_load_sensitivities_match_re_solved_minima(default_dict):
