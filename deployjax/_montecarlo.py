@@ -440,12 +440,6 @@ def _smooth_chunk(x, paths, indices, weights, key, case, lows, highs, smoothing)
     return total(x), jax.jacrev(total)(x)
 
 
-@eqx.filter_jit
-def _smooth_chunk_value(x, paths, indices, weights, key, case, lows, highs, smoothing):
-    total = _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing)
-    return total(x), jnp.zeros((len(FAILURE_MODES), len(paths)))
-
-
 def failure_sensitivity(
     case: Case,
     parameters,
@@ -454,7 +448,6 @@ def failure_sensitivity(
     seed: int = 0,
     chunk_size: int = 512,
     smoothing: dict[str, float] | None = None,
-    gradient: bool = True,
 ) -> dict:
     """d P(failure) / d parameter by differentiating smoothed failure indicators
     over a fixed set of draws (common random numbers: samples 0 .. samples - 1 of
@@ -470,8 +463,6 @@ def failure_sensitivity(
         smoothing: widths of the logistic indicators, as :data:`SMOOTHING` (slack:
             N of tension below ``min_tension``; stall: m of missing length; late: s
             past ``max_deployment_time``). Narrower is less biased and noisier.
-        gradient: ``False`` for the smoothed probabilities only (a cheaper compiled
-            function, e.g. for finite differences).
 
     Returns:
         ``{"smoothed": {mode: P}, "gradient": {mode: {path: dP/dp}}}`` for the modes
@@ -495,7 +486,7 @@ def failure_sensitivity(
     for first in range(0, samples, chunk):
         indices = np.minimum(np.arange(first, first + chunk), samples - 1)
         weights = (np.arange(first, first + chunk) < samples).astype(float)
-        v, j = (_smooth_chunk if gradient else _smooth_chunk_value)(
+        v, j = _smooth_chunk(
             x,
             parameters,
             jnp.asarray(indices),
@@ -518,7 +509,5 @@ def failure_sensitivity(
         "gradient": {
             mode: dict(zip(parameters, map(float, jacobian[m]), strict=True))
             for m, mode in enumerate(FAILURE_MODES)
-        }
-        if gradient
-        else None,
+        },
     }

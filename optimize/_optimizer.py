@@ -65,25 +65,25 @@ _ACTIVE = 1e-4
 _MAX_OUTER = 60
 
 
-def _design_values(z, lows, highs, log):
-    """Design values from normalised coordinates z in [0, 1]."""
-    log = jnp.asarray(log)
-    low = jnp.where(log, lows, 1.0)
-    high = jnp.where(log, highs, 2.0)
-    logarithmic = jnp.exp(jnp.log(low) + z * (jnp.log(high) - jnp.log(low)))
-    return jnp.where(log, logarithmic, lows + z * (highs - lows))
+def _design_values(z, lows, highs, log, xp=jnp):
+    """Design values from normalised coordinates z in [0, 1]: linear between the
+    bounds, in log space where ``log`` (positive bounds). ``xp`` is ``jax.numpy``
+    inside the compiled evaluator and ``numpy`` on the host."""
+    log = xp.asarray(log)
+    low, high = (xp.where(log, xp.log(xp.where(log, x, 1.0)), x) for x in (lows, highs))
+    scaled = low + z * (high - low)
+    # exp only where log: a linear value's exp may overflow (and NaN its gradient).
+    return xp.where(log, xp.exp(xp.where(log, scaled, 0.0)), scaled)
 
 
 def _design_coordinates(values, lows, highs, log):
     """Inverse of :func:`_design_values` (NumPy), clipped to [0, 1]."""
+    log = np.asarray(log)
     values = np.clip(values, lows, highs)
-    z = np.where(
-        log,
-        np.log(np.where(log, values, 1.0) / np.where(log, lows, 1.0))
-        / np.log(np.where(log, highs / np.where(log, lows, 1.0), np.e)),
-        (values - lows) / (highs - lows),
+    low, high, scaled = (
+        np.where(log, np.log(np.where(log, x, 1.0)), x) for x in (lows, highs, values)
     )
-    return np.clip(z, 0.0, 1.0)
+    return np.clip((scaled - low) / (high - low), 0.0, 1.0)
 
 
 @eqx.filter_jit
@@ -221,7 +221,7 @@ class _Problem:
 
     def values(self, z) -> np.ndarray:
         return np.asarray(
-            _design_values(jnp.asarray(z), self.lows, self.highs, self.log)
+            _design_values(np.asarray(z), self.lows, self.highs, self.log, xp=np)
         )
 
     def coordinates(self, values) -> np.ndarray:

@@ -301,7 +301,6 @@ def test_failure_probability_sensitivity(default_dict):
                 paths,
                 n,
                 seed=seed,
-                gradient=False,
             )["smoothed"]["slack"]
             for s in (1, -1)
         )

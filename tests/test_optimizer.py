@@ -294,3 +294,29 @@ def test_cli_bad_input_exits_2(capsys, tmp_path):
     assert main(["optimize", str(bad), "--json"]) == 2
     err = capsys.readouterr().err
     assert "optimize.variables[0].parameter" in err and "vehicle.mass" in err
+
+
+def test_normalised_coordinates_round_trip():
+    # Log scale between positive bounds, linear otherwise (a bound <= 0); the host
+    # (NumPy) and compiled (jax.numpy) maps agree, and the ends are the bounds.
+    from optimize._optimizer import _design_coordinates, _design_values
+
+    lows, highs = np.array([1.0, -5.0, 0.01]), np.array([200.0, 5.0, 100.0])
+    log = (True, False, True)
+    z = np.array([0.3, 0.75, 0.5])
+    values = _design_values(z, lows, highs, log, xp=np)
+    np.testing.assert_allclose(values, [200.0**0.3, 2.5, 1.0], rtol=1e-14)
+    np.testing.assert_allclose(
+        np.asarray(_design_values(z, lows, highs, log)), values, rtol=1e-14
+    )
+    np.testing.assert_allclose(
+        _design_coordinates(values, lows, highs, log), z, rtol=1e-13
+    )
+    np.testing.assert_allclose(
+        _design_values(np.zeros(3), lows, highs, log, xp=np), lows
+    )
+    np.testing.assert_allclose(
+        _design_values(np.ones(3), lows, highs, log, xp=np), highs
+    )
+    # Values outside the bounds are clipped into them.
+    np.testing.assert_allclose(_design_coordinates(highs * 2, lows, highs, log), 1.0)
