@@ -412,8 +412,9 @@ def _smooth_failure(result, case, smoothing):
     return jnp.stack([union, slack, stall, late])
 
 
-def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing):
-    """Weighted sums of the smoothed indicators over a chunk, as a function of x."""
+def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing, modes):
+    """Weighted sums of the smoothed indicators of ``modes`` (indices into
+    :data:`FAILURE_MODES`) over a chunk, as a function of x."""
 
     def total(x):
         changed = set_parameters(case, {p: x[i] for i, p in enumerate(paths)})
@@ -425,7 +426,7 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing)
             values = _draw(index, key, base, dispersions, lows, highs)
             sample = set_parameters(base, {p: values[j] for j, p in enumerate(names)})
             result = simulate_case(sample, save_series=False)
-            return _smooth_failure(result, sample, smoothing)
+            return _smooth_failure(result, sample, smoothing)[jnp.asarray(modes)]
 
         return jnp.sum(jax.vmap(one)(indices) * weights[:, None], axis=0)
 
@@ -433,10 +434,13 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing)
 
 
 @eqx.filter_jit
-def _smooth_chunk(x, paths, indices, weights, key, case, lows, highs, smoothing):
-    """The chunk's sums and their Jacobian in x (reverse mode: under vmap, forward
-    mode's event JVPs meet NaN in the lanes whose event does not fire)."""
-    total = _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing)
+def _smooth_chunk(x, paths, indices, weights, key, case, lows, highs, smoothing, modes):
+    """The chunk's sums and their Jacobian in x (reverse mode, one backward pass per
+    mode: under vmap, forward mode's event JVPs meet NaN in the lanes whose event
+    does not fire)."""
+    total = _smooth_total(
+        x, paths, indices, weights, key, case, lows, highs, smoothing, modes
+    )
     return total(x), jax.jacrev(total)(x)
 
 
@@ -448,6 +452,7 @@ def failure_sensitivity(
     seed: int = 0,
     chunk_size: int = 512,
     smoothing: dict[str, float] | None = None,
+    modes: tuple[str, ...] = FAILURE_MODES,
 ) -> dict:
     """d P(failure) / d parameter by differentiating smoothed failure indicators
     over a fixed set of draws (common random numbers: samples 0 .. samples - 1 of
@@ -463,10 +468,12 @@ def failure_sensitivity(
         smoothing: widths of the logistic indicators, as :data:`SMOOTHING` (slack:
             N of tension below ``min_tension``; stall: m of missing length; late: s
             past ``max_deployment_time``). Narrower is less biased and noisier.
+        modes: the failure modes to compute (of :data:`FAILURE_MODES`; the cost is
+            one backward pass per mode).
 
     Returns:
-        ``{"smoothed": {mode: P}, "gradient": {mode: {path: dP/dp}}}`` for the modes
-        ``any``, ``slack``, ``stall``, ``late``. The smoothed probabilities differ
+        ``{"smoothed": {mode: P}, "gradient": {mode: {path: dP/dp}}}`` for the
+        ``modes``. The smoothed probabilities differ
         from :func:`monte_carlo`'s counts by the smoothing bias; the gradient is the
         exact derivative of the smoothed estimate (checked against central
         differences with the same draws).
@@ -474,14 +481,19 @@ def failure_sensitivity(
     if not case.dispersions:
         raise ValueError("the case has no [[dispersions]] to draw from")
     parameters = tuple(parameters)
+    modes = tuple(modes)
+    unknown = [m for m in modes if m not in FAILURE_MODES]
+    if unknown or not modes:
+        raise ValueError(f"modes: expected some of {FAILURE_MODES}, got {modes}")
+    mode_indices = tuple(FAILURE_MODES.index(m) for m in modes)
     smoothing = {**SMOOTHING, **(smoothing or {})}
     full = canonical_case(case)
     x = jnp.asarray([float(get_parameter(full, p)) for p in parameters])
     lows, highs = _physical_bounds(case)
     key = jax.random.key(seed)
     chunk = min(chunk_size, samples)
-    value = np.zeros(len(FAILURE_MODES))
-    jacobian = np.zeros((len(FAILURE_MODES), len(parameters)))
+    value = np.zeros(len(modes))
+    jacobian = np.zeros((len(modes), len(parameters)))
     widths = {k: jnp.asarray(v, float) for k, v in smoothing.items()}
     for first in range(0, samples, chunk):
         indices = np.minimum(np.arange(first, first + chunk), samples - 1)
@@ -496,6 +508,7 @@ def failure_sensitivity(
             lows,
             highs,
             widths,
+            mode_indices,
         )
         value += np.asarray(v)
         jacobian += np.asarray(j)
@@ -505,9 +518,9 @@ def failure_sensitivity(
         "samples": samples,
         "seed": seed,
         "smoothing": smoothing,
-        "smoothed": dict(zip(FAILURE_MODES, map(float, value), strict=True)),
+        "smoothed": dict(zip(modes, map(float, value), strict=True)),
         "gradient": {
             mode: dict(zip(parameters, map(float, jacobian[m]), strict=True))
-            for m, mode in enumerate(FAILURE_MODES)
+            for m, mode in enumerate(modes)
         },
     }

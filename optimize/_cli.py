@@ -19,6 +19,40 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _probability(text: str) -> float:
+    import argparse
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {value}")
+    return value
+
+
+def _chance(args):
+    """The ChanceConstraint of --failure-probability and its options, or None."""
+    if args.failure_probability is None:
+        return None
+    from ._robust import ChanceConstraint
+
+    return ChanceConstraint(
+        args.failure_probability,
+        draws=args.draws,
+        seed=args.seed,
+        verification_samples=args.verification_samples,
+    )
+
+
+def _load(args, context):
+    """The case (without CASE and with --failure-probability: the built-in dispersed
+    default case)."""
+    if args.failure_probability is not None:
+        return context.load_case(args, builtin="dispersed.toml")
+    return context.load_case(args)
+
+
 class _Progress:
     """tqdm progress bars on stderr (off when stderr is not a terminal)."""
 
@@ -77,6 +111,8 @@ def _print_design(design) -> None:
         f"plain simulation: {design.status}, deployment time {design.deployment_time:.6g} s, "
         f"min tension {design.min_tension:.6g} N, reaction load {design.reaction_load:.6g} N"
     )
+    if design.robust is not None:
+        _print_robust(design.robust)
     print("margins (>= 0: met):")
     for name, margin in design.margins.items():
         flag = (
@@ -87,8 +123,29 @@ def _print_design(design) -> None:
         print(f"  {name:<16} {margin:+.6g}{flag}")
 
 
+def _print_robust(robust) -> None:
+    check = robust["verification"]
+    low, high = check["ci95"]
+    print(
+        f"failure probability: required <= {robust['failure_probability']:g}; "
+        f"smoothed over {robust['draws']} draws (seed {robust['seed']}) "
+        f"{robust['surrogate']:.4g} (target {robust['surrogate_target']:.4g}, "
+        f"{robust['corrections']} corrections)"
+    )
+    print(
+        f"  verification: {check['samples']} fresh samples (seed {check['seed']}): "
+        f"{check['estimate']:.4g} [{low:.4g}, {high:.4g}] (95 %): "
+        f"{check['verdict'].upper()}"
+    )
+    if check["verdict"] != "confirmed":
+        print(
+            "  the independent Monte Carlo does NOT confirm the requirement "
+            "(its 95 % interval is not below P)"
+        )
+
+
 def _cmd_optimize(args, context) -> int:
-    case = context.load_case(args)
+    case = _load(args, context)
     from ._optimizer import optimize_design
 
     system = args.system or case.deployment.system
@@ -97,6 +154,7 @@ def _cmd_optimize(args, context) -> int:
         design = optimize_design(
             case,
             system=system,
+            failure_probability=_chance(args),
             max_iterations=args.max_iterations,
             callback=lambda it: progress(system, it),
         )
@@ -119,12 +177,22 @@ def _cmd_optimize(args, context) -> int:
 
 
 def _cmd_trade(args, context) -> int:
-    case = context.load_case(args)
+    if args.failure_probability is not None and args.sweep:
+        raise context.BadInput(
+            "--sweep: not available with --failure-probability (sweeps are "
+            "deterministic trade studies)"
+        )
+    case = _load(args, context)
     from ._trade import sweep, trade_study
 
     progress = _Progress(args.max_iterations)
     try:
-        study = trade_study(case, max_iterations=args.max_iterations, callback=progress)
+        study = trade_study(
+            case,
+            failure_probability=_chance(args),
+            max_iterations=args.max_iterations,
+            callback=progress,
+        )
     except ValueError as error:
         raise context.BadInput(str(error)) from None
     finally:
@@ -262,6 +330,36 @@ def _add_max_iterations(parser) -> None:
     )
 
 
+def _add_robust(parser) -> None:
+    group = parser.add_argument_group(
+        "robust design",
+        "with --failure-probability the constraints are the failure probability "
+        "under the case's [[dispersions]] (without CASE: the built-in dispersed "
+        "default case) and the nominal reaction load",
+    )
+    group.add_argument(
+        "--failure-probability",
+        type=_probability,
+        metavar="P",
+        help="the largest allowed probability of slack lines, stall or lateness",
+    )
+    group.add_argument(
+        "--draws",
+        type=_positive_int,
+        metavar="N",
+        help="fixed draws of the smoothed surrogate (default max(512, 10/P))",
+    )
+    group.add_argument(
+        "--seed", type=int, default=0, help="seed of the draws (default 0)"
+    )
+    group.add_argument(
+        "--verification-samples",
+        type=_positive_int,
+        metavar="M",
+        help="samples of the independent verification (default about 200/P)",
+    )
+
+
 def register(commands, context) -> None:
     """Add ``minimum``, ``optimize`` and ``trade`` to the ``deployjax`` command line."""
     from ._trade import SWEEPS
@@ -285,6 +383,7 @@ def register(commands, context) -> None:
         "--plot", metavar="FILE", help="write a convergence plot (PNG, PDF, SVG)"
     )
     _add_max_iterations(optimize)
+    _add_robust(optimize)
     optimize.set_defaults(func=lambda args: _cmd_optimize(args, context))
 
     trade = commands.add_parser(
@@ -310,6 +409,7 @@ def register(commands, context) -> None:
         help="also sweep a parameter (repeatable)",
     )
     _add_max_iterations(trade)
+    _add_robust(trade)
     trade.set_defaults(func=lambda args: _cmd_trade(args, context))
 
     minimum = commands.add_parser(

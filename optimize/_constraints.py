@@ -28,6 +28,8 @@ MARGIN_UNITS: dict[str, str] = {
     "full_stretch": "m/s (m when short of full stretch)",
     "deployment_time": "s",
     "reaction_load": "N",
+    # robust design (optimize.ROBUST_CONSTRAINTS)
+    "failure_probability": "ln(target / smoothed probability)",
 }
 
 

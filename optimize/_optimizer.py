@@ -33,28 +33,25 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
 from deployjax import (
-    FORWARD_MODE,
-    STANDARD_GRAVITY,
     Case,
     DesignVariable,
     get_parameter,
     reaction_load,
     set_parameters,
     simulate,
-    simulate_case,
     status_name,
 )
 from deployjax._simulate import canonical_case
 
-from ._constraints import CONSTRAINTS, exact_margins, margins_from_result
 from ._objective import objective, weight_breakdown
+from ._problem import DesignProblem
+from ._robust import _MAX_CORRECTIONS, ChanceConstraint, RobustProblem
 from ._variables import design_variables
 
 #: Scaled margin the polish aims at (a hair inside the feasible side).
@@ -63,43 +60,6 @@ _POLISH_TARGET = 1e-8
 _ACTIVE = 1e-4
 #: Most multiplier updates (the iteration budget usually ends the run first).
 _MAX_OUTER = 60
-
-
-def _design_values(z, lows, highs, log, xp=jnp):
-    """Design values from normalised coordinates z in [0, 1]: linear between the
-    bounds, in log space where ``log`` (positive bounds). ``xp`` is ``jax.numpy``
-    inside the compiled evaluator and ``numpy`` on the host."""
-    log = xp.asarray(log)
-    low, high = (xp.where(log, xp.log(xp.where(log, x, 1.0)), x) for x in (lows, highs))
-    scaled = low + z * (high - low)
-    # exp only where log: a linear value's exp may overflow (and NaN its gradient).
-    return xp.where(log, xp.exp(xp.where(log, scaled, 0.0)), scaled)
-
-
-def _design_coordinates(values, lows, highs, log):
-    """Inverse of :func:`_design_values` (NumPy), clipped to [0, 1]."""
-    log = np.asarray(log)
-    values = np.clip(values, lows, highs)
-    low, high, scaled = (
-        np.where(log, np.log(np.where(log, x, 1.0)), x) for x in (lows, highs, values)
-    )
-    return np.clip((scaled - low) / (high - low), 0.0, 1.0)
-
-
-@eqx.filter_jit
-def _evaluate(z, case, lows, highs, paths, log):
-    """(objective and margins, their Jacobian in z, status), by forward mode."""
-
-    def outputs(z):
-        values = _design_values(z, lows, highs, log)
-        designed = set_parameters(case, {p: values[i] for i, p in enumerate(paths)})
-        result = simulate_case(designed, save_series=False, adjoint=FORWARD_MODE)
-        margins = margins_from_result(designed, result)
-        out = jnp.stack([objective(designed), *(margins[c] for c in CONSTRAINTS)])
-        return out, (out, result.status)
-
-    jacobian, (out, status) = jax.jacfwd(outputs, has_aux=True)(z)
-    return out, jacobian, status
 
 
 #: optax's L-BFGS preconditioner (the search direction of the inner problems).
@@ -146,8 +106,19 @@ class OptimizedDesign:
         violated: constraints not met (empty when feasible).
         at_bounds: design variables at one of their bounds.
         iterations: optimizer iterations (gradient evaluations) run.
-        history: every iteration, for convergence plots.
+        history: every iteration, for convergence plots (of every round of a
+            robust design).
         case: the case with the design applied.
+        robust: for a robust design (``failure_probability``), the requirement
+            ``failure_probability``, the surrogate's ``draws``, ``seed``,
+            ``smoothing``, ``surrogate_target`` (P, or lower after corrections),
+            ``surrogate`` (the smoothed probability at the design),
+            ``corrections`` and the independent Monte-Carlo ``verification``
+            (``samples``, ``seed``, ``estimate``, ``ci95``, ``modes``, ``verdict``:
+            ``"confirmed"``, ``"inconclusive"`` or ``"not confirmed"``); else None.
+            The margins are then ``failure_probability`` (surrogate target minus
+            surrogate) and ``reaction_load``; min_tension, deployment_time and
+            status are the nominal design's.
     """
 
     system: str
@@ -167,6 +138,7 @@ class OptimizedDesign:
     iterations: int
     history: tuple[Iteration, ...]
     case: Case = dataclasses.field(repr=False)
+    robust: dict | None = None
 
     def to_json(self) -> dict:
         """The ``deployjax optimize --json`` object."""
@@ -189,73 +161,12 @@ class OptimizedDesign:
             "violated": list(self.violated),
             "at_bounds": list(self.at_bounds),
             "iterations": self.iterations,
+            **({"robust": self.robust} if self.robust is not None else {}),
         }
 
 
-class _Problem:
-    """The design problem in normalised coordinates (host side)."""
-
-    def __init__(self, case: Case, variables: tuple[DesignVariable, ...]):
-        self.original = case
-        # Compile for the case without its study settings (static structure the
-        # simulation does not read); the design is set by path.
-        self.case = canonical_case(case.without_study_settings())
-        self.paths = tuple(v.parameter for v in variables)
-        self.lows = np.array([float(v.low) for v in variables])
-        self.highs = np.array([float(v.high) for v in variables])
-        self.log = tuple(bool(low > 0) for low in self.lows)
-        constraints = case.constraints
-        pack_weight = (case.parachute.total_mass + case.bag.mass) * STANDARD_GRAVITY
-        max_time = float(constraints.max_deployment_time)
-        #: Each margin's scale: the pack weight for tension, the mean rate of a
-        #: deployment within the time limit for the rate, the limits themselves.
-        self.scales = np.array(
-            [
-                max(float(pack_weight), abs(float(constraints.min_tension)), 1.0),
-                max(float(case.parachute.total_length) / max_time, 1.0),
-                max_time,
-                float(constraints.max_reaction_load),
-            ]
-        )
-        self.evaluations = 0
-
-    def values(self, z) -> np.ndarray:
-        return np.asarray(
-            _design_values(np.asarray(z), self.lows, self.highs, self.log, xp=np)
-        )
-
-    def coordinates(self, values) -> np.ndarray:
-        return _design_coordinates(
-            np.asarray(values, float), self.lows, self.highs, np.array(self.log)
-        )
-
-    def design(self, z) -> dict[str, float]:
-        return dict(zip(self.paths, map(float, self.values(z)), strict=True))
-
-    def evaluate(self, z):
-        """(objective, margins, d objective / dz, d margins / dz, status)."""
-        self.evaluations += 1
-        out, jacobian, status = _evaluate(
-            jnp.asarray(z, float),
-            self.case,
-            self.lows,
-            self.highs,
-            self.paths,
-            self.log,
-        )
-        out, jacobian = np.asarray(out), np.asarray(jacobian)
-        return out[0], out[1:], jacobian[0], jacobian[1:], status_name(status)
-
-    def designed_case(self, z) -> Case:
-        return canonical_case(set_parameters(self.case, self.design(z)))
-
-    def verify(self, z) -> dict[str, float]:
-        """The plain simulation's margins at z."""
-        return exact_margins(self.designed_case(z))
-
-
 def _feasible(margins: Mapping[str, float]) -> bool:
-    return all(margins[c] >= 0 for c in CONSTRAINTS)
+    return all(m >= 0 for m in margins.values())
 
 
 def optimize_design(
@@ -264,12 +175,15 @@ def optimize_design(
     system: str | None = None,
     variables: tuple[DesignVariable, ...] | None = None,
     start: Mapping[str, float] | None = None,
+    failure_probability: float | ChanceConstraint | None = None,
     max_iterations: int = 400,
     max_step: float = 0.2,
     tolerance: float = 1e-6,
     callback: Callable[[Iteration], None] | None = None,
 ) -> OptimizedDesign:
-    """The lightest design of ``system`` that meets the case's ``[constraints]``.
+    """The lightest design of ``system`` that meets the case's ``[constraints]``, or
+    with ``failure_probability``, the lightest whose probability of failure under
+    the case's ``[[dispersions]]`` is at most that.
 
     Args:
         case: the case; its ``[constraints]`` are the requirements and its
@@ -278,8 +192,19 @@ def optimize_design(
         variables: the design variables (default :func:`optimize.design_variables`).
         start: starting values by path (default: the case's values, clipped into the
             bounds).
+        failure_probability: robust design: the largest allowed failure probability
+            P, or a :class:`optimize.ChanceConstraint` with the draws and the
+            verification settings. The constraints are then the smoothed failure
+            probability (slack lines, stall or lateness, the ``any`` mode of
+            :func:`deployjax.monte_carlo`) over a fixed batch of draws (common random
+            numbers) at most P, and the nominal reaction load; the design is then
+            verified by an independent Monte-Carlo run (``robust["verification"]``
+            of the result). If that run does not confirm P (its 95 % interval above
+            or around P), the surrogate's target is lowered and the design
+            re-optimized, up to three times; a design whose verification interval
+            lies above P is reported infeasible.
         max_iterations: most evaluations (value and gradient) of the augmented
-            Lagrangian phase, line-search trials included.
+            Lagrangian phase, line-search trials included (per optimization round).
         max_step: longest step in normalised coordinates (the bounds are 0 and 1).
         tolerance: convergence tolerance: projected gradient of the inner problems,
             scaled violation and relative change of the objective between multiplier
@@ -288,7 +213,8 @@ def optimize_design(
 
     See the module docstring for the method. Compiles once per case structure and
     set of design variables (about 15 s on a 2-core CPU), then runs about 2-4 ms per
-    iteration.
+    iteration (robust: about 1 ms per draw and iteration, after a reverse-mode
+    compilation of about 50 s).
     """
     if system is not None:
         case = case.with_system(system)
@@ -297,7 +223,14 @@ def optimize_design(
         variables = design_variables(case, system)
     if not variables:
         raise ValueError("no design variables")
-    problem = _Problem(case, tuple(variables))
+    if failure_probability is not None and not isinstance(
+        failure_probability, ChanceConstraint
+    ):
+        failure_probability = ChanceConstraint(failure_probability)
+    if failure_probability is None:
+        problem = DesignProblem(case, tuple(variables))
+    else:
+        problem = RobustProblem(case, tuple(variables), failure_probability)
     start = dict(start or {})
     unknown = set(start) - set(problem.paths)
     if unknown:
@@ -307,9 +240,88 @@ def optimize_design(
         for p in problem.paths
     ]
     z = problem.coordinates(values)
-    scales = problem.scales
-
     history: list[Iteration] = []
+    options = dict(
+        max_iterations=max_iterations,
+        max_step=max_step,
+        tolerance=tolerance,
+        callback=callback,
+    )
+    if failure_probability is not None and problem.coarse_draws < problem.draws:
+        # Robust: first with a subset of the draws (cheap), then all of them.
+        full, problem.draws = problem.draws, problem.coarse_draws
+        z, margins = _solve(problem, z, history, **options)
+        problem.draws = full
+        z, margins = _solve(problem, z, history, warm=True, **options)
+    else:
+        z, margins = _solve(problem, z, history, **options)
+    if failure_probability is None:
+        return _result(problem, system, z, margins, history)
+    return _robust_result(problem, system, z, margins, history, options)
+
+
+def _robust_result(problem, system, z, margins, history, options) -> OptimizedDesign:
+    """Verify a robust design by an independent Monte Carlo and calibrate the
+    surrogate's target against it.
+
+    The smoothed probability over the fixed draws is biased (the smoothing) and
+    noisy (the draws). Each round verifies the design, then re-optimizes (warm
+    started) with the target scaled by (the estimate at which the verification's
+    upper 95 % bound would equal P) / (the estimate): up to three corrections,
+    stopping at a confirmed design whose estimate is at least half that value. The
+    lightest confirmed design is returned, else the last one.
+    """
+    required = problem.chance.failure_probability
+    rounds = []  # (objective, z, margins, robust)
+    for round_ in range(_MAX_CORRECTIONS + 1):
+        verification = problem.verify_by_monte_carlo(z, round_)
+        robust = {
+            "failure_probability": required,
+            "draws": problem.chance.surrogate_draws,
+            "seed": problem.chance.seed,
+            "smoothing": problem.smoothing,
+            "surrogate_target": problem.target,
+            "surrogate": problem.target / math.exp(margins["failure_probability"]),
+            "corrections": round_,
+            "verification": verification,
+        }
+        rounds.append((float(objective(problem.designed_case(z))), z, margins, robust))
+        if not _feasible(margins) or round_ == _MAX_CORRECTIONS:
+            break
+        estimate, high = verification["estimate"], verification["ci95"][1]
+        aim = required - (high - estimate)  # the estimate whose upper bound is P
+        if verification["verdict"] == "confirmed" and estimate >= 0.5 * aim:
+            break
+        factor = 0.9 * aim / estimate if estimate > 0 and aim > 0 else 2.0
+        problem.target = min(problem.target * min(max(factor, 0.1), 3.0), 0.999)
+        z, margins = _solve(problem, z, history, warm=True, **options)
+    confirmed = [r for r in rounds if r[3]["verification"]["verdict"] == "confirmed"]
+    _, z, margins, robust = (
+        min(confirmed, key=lambda r: r[0]) if confirmed else rounds[-1]
+    )
+    problem.target = robust["surrogate_target"]
+    return _result(problem, system, z, margins, history, robust=robust)
+
+
+def _solve(
+    problem: DesignProblem,
+    z: np.ndarray,
+    history: list[Iteration],
+    *,
+    max_iterations: int,
+    max_step: float,
+    tolerance: float,
+    callback: Callable[[Iteration], None] | None,
+    warm: bool = False,
+) -> tuple[np.ndarray, dict[str, float]]:
+    """Augmented Lagrangian, polish and verification from z (see the module
+    docstring); the design and its verified margins. Appends to ``history``;
+    ``warm``: start from the multipliers and penalty the previous solve ended with
+    (kept on ``problem``)."""
+    constraints = problem.constraints
+    scales = problem.scales
+    problem.evaluations = 0
+    first = len(history)
     best_feasible: list = []  # [(objective, z)] of the best feasible iterate
 
     def evaluate(z):
@@ -318,7 +330,7 @@ def optimize_design(
         finite = np.isfinite([f, *g]).all() and np.isfinite(df).all()
         finite = finite and np.isfinite(dg).all()
         if finite:
-            margins = dict(zip(CONSTRAINTS, map(float, g), strict=True))
+            margins = dict(zip(constraints, map(float, g), strict=True))
             violation = float(np.max(np.maximum(0.0, -g / scales), initial=0.0))
             item = Iteration(
                 len(history), problem.design(z), float(f), margins, violation, status
@@ -336,8 +348,9 @@ def optimize_design(
             f"the simulation fails at the starting design {problem.design(z)}"
         )
     objective_scale = max(abs(float(f)), 1.0)
-    multipliers = np.zeros(len(CONSTRAINTS))
-    penalty = 10.0
+    multipliers, penalty = np.zeros(len(constraints)), 10.0
+    if warm and problem.multipliers is not None:
+        multipliers, penalty = problem.multipliers, problem.penalty
 
     def lagrangian(f, g, df, dg):
         """The augmented Lagrangian and its gradient in z."""
@@ -373,7 +386,7 @@ def optimize_design(
             if size > max_step:
                 direction *= max_step / size
             step, accepted = 1.0, None
-            while step > 1e-10 and problem.evaluations < max_iterations:
+            while step > problem.min_step and problem.evaluations < max_iterations:
                 trial = np.clip(z + step * direction, 0.0, 1.0)
                 ok, *outputs = evaluate(trial)
                 if ok:
@@ -402,6 +415,7 @@ def optimize_design(
             penalty = min(10.0 * penalty, 1e8)
         last_violation, last_objective = violation, float(f)
 
+    problem.multipliers, problem.penalty = multipliers, penalty
     z = _polish(problem, z, multipliers)
     margins = problem.verify(z)
     if _feasible(margins) and best_feasible:
@@ -416,17 +430,19 @@ def optimize_design(
         # Infeasible within the bounds: report the iterate that violates the fewest
         # constraints (then the least), which says which constraints conflict.
         def badness(item: Iteration):
-            scaled = np.array([item.margins[c] for c in CONSTRAINTS]) / scales
+            scaled = np.array([item.margins[c] for c in constraints]) / scales
             return (int(np.sum(scaled < 0)), float(np.sum(np.maximum(0.0, -scaled))))
 
-        closest = min(history, key=badness)
+        closest = min(history[first:], key=badness)
         if badness(closest) < badness(history[-1]):
             z = problem.coordinates([closest.design[p] for p in problem.paths])
             margins = problem.verify(z)
-    return _result(problem, system, z, margins, history)
+    return z, margins
 
 
-def _polish(problem: _Problem, z: np.ndarray, multipliers: np.ndarray) -> np.ndarray:
+def _polish(
+    problem: DesignProblem, z: np.ndarray, multipliers: np.ndarray
+) -> np.ndarray:
     """Gauss-Newton projection of z onto the active constraints."""
     f, g, _, dg, _ = problem.evaluate(z)
     scaled = g / problem.scales
@@ -453,29 +469,52 @@ def _polish(problem: _Problem, z: np.ndarray, multipliers: np.ndarray) -> np.nda
 
 
 def _bisect_to_feasible(
-    problem: _Problem, z: np.ndarray, feasible: np.ndarray
+    problem: DesignProblem, z: np.ndarray, feasible: np.ndarray
 ) -> np.ndarray:
-    """The point nearest z on the segment z -> feasible that passes the plain
-    simulation (bisection on the segment parameter)."""
+    """The point nearest z on the segment z -> feasible that passes the
+    verification: bracketing root finding (Illinois) on the smallest scaled margin
+    along the segment, ended at a feasible point within 1e-6 of the boundary."""
+
+    def worst(t):
+        margins = problem.verify(z + t * (feasible - z))
+        return min(
+            margins[c] / s
+            for c, s in zip(problem.constraints, problem.scales, strict=True)
+        )
+
     low, high = 0.0, 1.0  # high: feasible end
+    f_low, f_high = worst(low), worst(high)
+    if f_low >= 0 or f_high < 0:
+        return z if f_low >= 0 else feasible
+    side = 0
     for _ in range(40):
-        middle = 0.5 * (low + high)
-        if _feasible(problem.verify(z + middle * (feasible - z))):
-            high = middle
+        t = (low * f_high - high * f_low) / (f_high - f_low)
+        value = worst(t)
+        if value >= 0:
+            high, f_high = t, value
+            f_low, side = (0.5 * f_low if side == 1 else f_low), 1
         else:
-            low = middle
-        if high - low < 1e-9:
+            low, f_low = t, value
+            f_high, side = (0.5 * f_high if side == -1 else f_high), -1
+        if f_high <= 1e-6 or high - low < 1e-9:
             break
     return z + high * (feasible - z)
 
 
-def _result(problem: _Problem, system: str, z, margins, history) -> OptimizedDesign:
+def _result(
+    problem: DesignProblem, system: str, z, margins, history, robust=None
+) -> OptimizedDesign:
     case = problem.designed_case(z)  # what the compiled functions see
     result = simulate(case, save_series=False)
     weight = {k: float(v) for k, v in weight_breakdown(case).items()}
     scaled = {
-        c: margins[c] / s for c, s in zip(CONSTRAINTS, problem.scales, strict=True)
+        c: margins[c] / s
+        for c, s in zip(problem.constraints, problem.scales, strict=True)
     }
+    violated = tuple(c for c in problem.constraints if margins[c] < 0)
+    if robust is not None and robust["verification"]["verdict"] == "not confirmed":
+        # The independent Monte Carlo puts the failure probability above P.
+        violated = tuple(dict.fromkeys(("failure_probability", *violated)))
     at_bounds = tuple(
         p
         for p, zi in zip(problem.paths, z, strict=True)
@@ -492,16 +531,17 @@ def _result(problem: _Problem, system: str, z, margins, history) -> OptimizedDes
         },
         weight=weight,
         objective=weight["total"],
-        feasible=_feasible(margins),
+        feasible=not violated,
         status=status_name(result.status),
         margins=margins,
         min_tension=float(result.min_tension),
         deployment_time=float(result.deployment_time),
         reaction_load=float(reaction_load(case)),
-        active=tuple(c for c in CONSTRAINTS if 0 <= scaled[c] < _ACTIVE),
-        violated=tuple(c for c in CONSTRAINTS if margins[c] < 0),
+        active=tuple(c for c in problem.constraints if 0 <= scaled[c] < _ACTIVE),
+        violated=violated,
         at_bounds=at_bounds,
         iterations=len(history),
         history=tuple(history),
         case=canonical_case(set_parameters(problem.original, problem.design(z))),
+        robust=robust,
     )

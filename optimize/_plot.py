@@ -9,8 +9,6 @@ import numpy as np
 
 from deployjax import simulate
 
-from ._constraints import CONSTRAINTS
-
 
 def _pyplot(path):
     import matplotlib
@@ -57,7 +55,7 @@ def plot_convergence(design, path: str | Path | None = None):
     )
     axes[0].set_ylabel("objective: weight (N)")
     axes[0].legend(fontsize=8)
-    for c in CONSTRAINTS:
+    for c in design.margins:
         values = np.array([h.margins[c] for h in history])
         scale = max(np.max(np.abs(values)), 1e-300)
         axes[1].plot(it, values / scale, label=f"{c} (/{scale:.3g})")

@@ -11,7 +11,7 @@ import numpy as np
 
 from deployjax import SYSTEMS, Case, get_parameter, set_parameters
 
-from ._constraints import CONSTRAINTS, MARGIN_UNITS
+from ._constraints import MARGIN_UNITS
 from ._optimizer import Iteration, OptimizedDesign, optimize_design
 
 #: The sweeps of ``deployjax trade --sweep``: name -> (axis label, default factors of
@@ -48,6 +48,15 @@ def _describe_violations(design: OptimizedDesign) -> str:
     )
 
 
+def _verified(design: OptimizedDesign) -> str:
+    """The verification of a robust design: estimate [95 % interval] verdict."""
+    if design.robust is None:
+        return ""
+    check = design.robust["verification"]
+    low, high = check["ci95"]
+    return f"{check['estimate']:.3g} [{low:.3g}, {high:.3g}] {check['verdict']}"
+
+
 def recommend(designs: dict[str, OptimizedDesign]) -> tuple[str | None, list[str]]:
     """The recommended system (the lightest feasible one) and the reasons, one
     sentence per system, in the report's terms."""
@@ -71,6 +80,11 @@ def recommend(designs: dict[str, OptimizedDesign]) -> tuple[str | None, list[str
         )
         if design.at_bounds:
             text += f"; at a bound: {', '.join(design.at_bounds)}"
+        if design.robust is not None:
+            text += (
+                f"; P(failure) <= {design.robust['failure_probability']:g} required, "
+                f"independent Monte Carlo {_verified(design)}"
+            )
         reasons.append(text)
     if chosen is None:
         reasons.insert(0, "no system meets every constraint within its design bounds")
@@ -137,8 +151,21 @@ class TradeStudy:
             ("minimum tension (N)", [f"{d.min_tension:.4g}" for d in designs]),
             ("status", [d.status for d in designs]),
         ]
-        for c in CONSTRAINTS:
-            rows.append((f"margin {c}", [f"{d.margins[c]:+.4g}" for d in designs]))
+        names = dict.fromkeys(c for d in designs for c in d.margins)
+        for c in names:
+            rows.append(
+                (
+                    f"margin {c}",
+                    [f"{d.margins[c]:+.4g}" if c in d.margins else "" for d in designs],
+                )
+            )
+        if any(d.robust is not None for d in designs):
+            rows.append(
+                (
+                    "P(failure) verified",
+                    [_verified(d) for d in designs],
+                )
+            )
         rows.append(("binding", [", ".join(d.active) or "-" for d in designs]))
         return rows
 

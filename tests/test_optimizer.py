@@ -22,7 +22,7 @@ from optimize import (
     trade_study,
     weight_breakdown,
 )
-from optimize._optimizer import _Problem
+from optimize._problem import DesignProblem
 
 SYSTEMS = ("mortar", "drogue", "rocket")
 
@@ -195,7 +195,7 @@ def test_margin_gradients_match_finite_differences(strong_dict, system):
     # The optimizer's forward-mode Jacobian of the objective and the margins in its
     # normalised coordinates, against central differences of the plain simulation.
     case = dj.case_from_dict(strong_dict).with_system(system)
-    problem = _Problem(case, design_variables(case, system))
+    problem = DesignProblem(case, design_variables(case, system))
     z = problem.coordinates([float(dj.get_parameter(case, p)) for p in problem.paths])
     f, g, df, dg, _ = problem.evaluate(z)
     h = 1e-5
@@ -299,7 +299,7 @@ def test_cli_bad_input_exits_2(capsys, tmp_path):
 def test_normalised_coordinates_round_trip():
     # Log scale between positive bounds, linear otherwise (a bound <= 0); the host
     # (NumPy) and compiled (jax.numpy) maps agree, and the ends are the bounds.
-    from optimize._optimizer import _design_coordinates, _design_values
+    from optimize._problem import _design_coordinates, _design_values
 
     lows, highs = np.array([1.0, -5.0, 0.01]), np.array([200.0, 5.0, 100.0])
     log = (True, False, True)

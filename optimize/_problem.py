@@ -1,0 +1,137 @@
+"""The design problem of :func:`optimize.optimize_design` in normalised coordinates:
+the design variables mapped to z in [0, 1], and the objective and constraint margins
+with their Jacobians in z."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from deployjax import (
+    FORWARD_MODE,
+    STANDARD_GRAVITY,
+    Case,
+    DesignVariable,
+    set_parameters,
+    simulate_case,
+    status_name,
+)
+from deployjax._simulate import canonical_case
+
+from ._constraints import CONSTRAINTS, exact_margins, margins_from_result
+from ._objective import objective
+
+
+def _design_values(z, lows, highs, log, xp=jnp):
+    """Design values from normalised coordinates z in [0, 1]: linear between the
+    bounds, in log space where ``log`` (positive bounds). ``xp`` is ``jax.numpy``
+    inside the compiled evaluator and ``numpy`` on the host."""
+    log = xp.asarray(log)
+    low, high = (xp.where(log, xp.log(xp.where(log, x, 1.0)), x) for x in (lows, highs))
+    scaled = low + z * (high - low)
+    # exp only where log: a linear value's exp may overflow (and NaN its gradient).
+    return xp.where(log, xp.exp(xp.where(log, scaled, 0.0)), scaled)
+
+
+def _design_coordinates(values, lows, highs, log):
+    """Inverse of :func:`_design_values` (NumPy), clipped to [0, 1]."""
+    log = np.asarray(log)
+    values = np.clip(values, lows, highs)
+    low, high, scaled = (
+        np.where(log, np.log(np.where(log, x, 1.0)), x) for x in (lows, highs, values)
+    )
+    return np.clip((scaled - low) / (high - low), 0.0, 1.0)
+
+
+@eqx.filter_jit
+def _evaluate(z, case, lows, highs, paths, log):
+    """(objective and margins, their Jacobian in z, status), by forward mode."""
+
+    def outputs(z):
+        values = _design_values(z, lows, highs, log)
+        designed = set_parameters(case, {p: values[i] for i, p in enumerate(paths)})
+        result = simulate_case(designed, save_series=False, adjoint=FORWARD_MODE)
+        margins = margins_from_result(designed, result)
+        out = jnp.stack([objective(designed), *(margins[c] for c in CONSTRAINTS)])
+        return out, (out, result.status)
+
+    jacobian, (out, status) = jax.jacfwd(outputs, has_aux=True)(z)
+    return out, jacobian, status
+
+
+class DesignProblem:
+    """The deterministic design problem in normalised coordinates (host side): the
+    objective and the margins of :data:`optimize.CONSTRAINTS` from the simulation.
+
+    Attributes:
+        constraints: the names of the margins ``evaluate`` returns, in order.
+        scales: each margin's scale (violations are measured in these units).
+        min_step: the line search's shortest trial step.
+    """
+
+    constraints: tuple[str, ...] = CONSTRAINTS
+    #: Shortest step of the line search (a fraction of the L-BFGS step).
+    min_step: float = 1e-10
+
+    def __init__(self, case: Case, variables: tuple[DesignVariable, ...]):
+        self.original = case
+        # Compile for the case without its study settings (static structure the
+        # simulation does not read); the design is set by path.
+        self.case = canonical_case(case.without_study_settings())
+        self.paths = tuple(v.parameter for v in variables)
+        self.lows = np.array([float(v.low) for v in variables])
+        self.highs = np.array([float(v.high) for v in variables])
+        self.log = tuple(bool(low > 0) for low in self.lows)
+        constraints = case.constraints
+        pack_weight = (case.parachute.total_mass + case.bag.mass) * STANDARD_GRAVITY
+        max_time = float(constraints.max_deployment_time)
+        #: Each margin's scale: the pack weight for tension, the mean rate of a
+        #: deployment within the time limit for the rate, the limits themselves.
+        self.scales = np.array(
+            [
+                max(float(pack_weight), abs(float(constraints.min_tension)), 1.0),
+                max(float(case.parachute.total_length) / max_time, 1.0),
+                max_time,
+                float(constraints.max_reaction_load),
+            ]
+        )
+        self.evaluations = 0
+        #: The augmented Lagrangian's state at the end of the last solve.
+        self.multipliers: np.ndarray | None = None
+        self.penalty = 10.0
+
+    def values(self, z) -> np.ndarray:
+        return np.asarray(
+            _design_values(np.asarray(z), self.lows, self.highs, self.log, xp=np)
+        )
+
+    def coordinates(self, values) -> np.ndarray:
+        return _design_coordinates(
+            np.asarray(values, float), self.lows, self.highs, np.array(self.log)
+        )
+
+    def design(self, z) -> dict[str, float]:
+        return dict(zip(self.paths, map(float, self.values(z)), strict=True))
+
+    def evaluate(self, z):
+        """(objective, margins, d objective / dz, d margins / dz, status)."""
+        self.evaluations += 1
+        out, jacobian, status = _evaluate(
+            jnp.asarray(z, float),
+            self.case,
+            self.lows,
+            self.highs,
+            self.paths,
+            self.log,
+        )
+        out, jacobian = np.asarray(out), np.asarray(jacobian)
+        return out[0], out[1:], jacobian[0], jacobian[1:], status_name(status)
+
+    def designed_case(self, z) -> Case:
+        return canonical_case(set_parameters(self.case, self.design(z)))
+
+    def verify(self, z) -> dict[str, float]:
+        """The plain simulation's margins at z."""
+        return exact_margins(self.designed_case(z))

@@ -1,0 +1,224 @@
+"""Robust (chance-constrained) design: the failure probability under the case's
+``[[dispersions]]`` as a constraint of the design problem."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from deployjax import (
+    SMOOTHING,
+    Case,
+    DesignVariable,
+    failure_sensitivity,
+    monte_carlo,
+    reaction_load,
+    set_parameters,
+    simulate,
+    status_name,
+)
+from deployjax._simulate import canonical_case
+
+from ._objective import objective
+from ._problem import DesignProblem, _design_values
+
+#: The margins of the robust problem, in the order they are reported.
+ROBUST_CONSTRAINTS: tuple[str, ...] = ("failure_probability", "reaction_load")
+
+#: Floor of the smoothed probability under the logarithm.
+_TINY = 1e-300
+
+#: Most re-optimizations with a tightened surrogate target after a verification
+#: that does not confirm the requirement.
+_MAX_CORRECTIONS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class ChanceConstraint:
+    """A failure-probability requirement for :func:`optimize.optimize_design`.
+
+    Attributes:
+        failure_probability: the largest allowed probability (0 < P < 1) that a
+            deployment fails (slack lines, stall or lateness: the ``any`` mode of
+            :func:`deployjax.monte_carlo`) under the case's ``[[dispersions]]``.
+        draws: the fixed batch of draws (common random numbers: samples 0 .. draws - 1
+            of ``seed``) over which the smoothed failure probability
+            (:func:`deployjax.failure_sensitivity`) is the optimizer's constraint
+            (default ``max(512, ceil(10 / P))``: about ten failures expected at P).
+            Each evaluation costs about 1 ms per draw on a 2-core CPU.
+        seed: the seed of those draws.
+        verification_samples: the size of the independent Monte-Carlo run that
+            verifies the design (default: ``ceil(200 / P)`` rounded up to a multiple
+            of 1024, at least 4096: about 200 failures expected at P).
+        verification_seed: its seed (default ``seed + 1``: draws independent of the
+            optimizer's).
+        smoothing: widths of the smoothed indicators (default
+            :data:`deployjax.SMOOTHING`).
+        chunk_size: draws per compiled batch of the surrogate. With more than two
+            chunks of draws the optimizer first converges on one eighth of them (at
+            least one chunk: a subset of the same draws), then on all.
+    """
+
+    failure_probability: float
+    draws: int | None = None
+    seed: int = 0
+    verification_samples: int | None = None
+    verification_seed: int | None = None
+    smoothing: dict[str, float] | None = None
+    chunk_size: int = 128
+
+    def __post_init__(self):
+        p = self.failure_probability
+        if not (isinstance(p, int | float) and 0.0 < p < 1.0):
+            raise ValueError(f"failure_probability must be in (0, 1), got {p!r}")
+        if self.draws is not None and self.draws < 1:
+            raise ValueError(f"draws must be >= 1, got {self.draws}")
+        if self.verification_samples is not None and self.verification_samples < 1:
+            raise ValueError(
+                f"verification_samples must be >= 1, got {self.verification_samples}"
+            )
+
+    @property
+    def surrogate_draws(self) -> int:
+        if self.draws is not None:
+            return int(self.draws)
+        return max(512, math.ceil(10.0 / self.failure_probability))
+
+    @property
+    def samples_to_verify(self) -> int:
+        if self.verification_samples is not None:
+            return int(self.verification_samples)
+        return max(4096, -(-math.ceil(200.0 / self.failure_probability) // 1024) * 1024)
+
+    @property
+    def seed_to_verify(self) -> int:
+        return (
+            self.seed + 1 if self.verification_seed is None else self.verification_seed
+        )
+
+
+@eqx.filter_jit
+def _closed_form(z, case, lows, highs, paths, log):
+    """Objective, reaction-load margin, their gradients in z and d values / dz (no
+    simulation: eq. (9) and the weight relations are closed form)."""
+
+    def outputs(z):
+        values = _design_values(z, lows, highs, log)
+        designed = set_parameters(case, {p: values[i] for i, p in enumerate(paths)})
+        margin = designed.constraints.max_reaction_load - reaction_load(designed)
+        return jnp.stack([objective(designed), margin]), values
+
+    out, _ = outputs(z)
+    jacobian, dvalues = jax.jacfwd(outputs)(z)
+    return out, jacobian, jnp.diagonal(dvalues)
+
+
+class RobustProblem(DesignProblem):
+    """The chance-constrained problem: margins ``failure_probability``, ln(target /
+    smoothed failure probability over the fixed draws) (logarithmic: the
+    probability falls by orders of magnitude over a few per cent of a design
+    variable, and the logarithm keeps the constraint well scaled), and
+    ``reaction_load`` (at the nominal design, eq. (9), N)."""
+
+    constraints = ROBUST_CONSTRAINTS
+    #: Evaluations cost about a second: at most ten halvings of a step.
+    min_step = 1e-3
+
+    def __init__(
+        self,
+        case: Case,
+        variables: tuple[DesignVariable, ...],
+        chance: ChanceConstraint,
+    ):
+        if not case.dispersions:
+            raise ValueError(
+                "a failure-probability requirement needs [[dispersions]] in the case"
+            )
+        super().__init__(case, variables)
+        self.chance = chance
+        #: The surrogate's target (tightened when a verification does not confirm).
+        self.target = chance.failure_probability
+        self.dispersed = canonical_case(case)  # keeps the dispersions
+        self.smoothing = {**SMOOTHING, **(chance.smoothing or {})}
+        #: The draws the surrogate uses now, and those of the first, coarse phase.
+        self.draws = chance.surrogate_draws
+        chunk = min(chance.chunk_size, self.draws)
+        self.chunk_size = chunk
+        coarse = max(chunk, -(-(self.draws // 8) // chunk) * chunk)
+        self.coarse_draws = coarse if self.draws > 2 * chunk else self.draws
+        self.scales = np.array([1.0, float(case.constraints.max_reaction_load)])
+
+    def surrogate(self, z) -> tuple[float, np.ndarray]:
+        """The smoothed failure probability over the fixed draws at z, and its
+        gradient in z."""
+        designed = set_parameters(self.dispersed, self.design(z))
+        result = failure_sensitivity(
+            designed,
+            self.paths,
+            self.draws,
+            seed=self.chance.seed,
+            chunk_size=self.chunk_size,
+            smoothing=self.smoothing,
+            modes=("any",),
+        )
+        gradient = np.array([result["gradient"]["any"][p] for p in self.paths])
+        return result["smoothed"]["any"], gradient
+
+    def evaluate(self, z):
+        self.evaluations += 1
+        out, jacobian, dvalues = _closed_form(
+            jnp.asarray(z, float),
+            self.case,
+            self.lows,
+            self.highs,
+            self.paths,
+            self.log,
+        )
+        out, jacobian, dvalues = map(np.asarray, (out, jacobian, dvalues))
+        probability, gradient = self.surrogate(z)
+        probability = max(probability, _TINY)
+        margins = np.array([math.log(self.target / probability), out[1]])
+        jacobian_margins = np.stack([-gradient * dvalues / probability, jacobian[1]])
+        status = status_name(simulate(self.designed_case(z), save_series=False).status)
+        return out[0], margins, jacobian[0], jacobian_margins, status
+
+    def verify(self, z) -> dict[str, float]:
+        probability, _ = self.surrogate(z)
+        case = self.designed_case(z)
+        return {
+            "failure_probability": math.log(self.target / max(probability, _TINY)),
+            "reaction_load": float(
+                case.constraints.max_reaction_load - reaction_load(case)
+            ),
+        }
+
+    def verify_by_monte_carlo(self, z, round_: int = 0) -> dict:
+        """An independent Monte-Carlo run at z (seed ``seed_to_verify + round_``):
+        the estimate, its Wilson interval and the verdict against the requirement
+        (``confirmed``: the interval lies at or below P; ``not confirmed``: above;
+        ``inconclusive``: it contains P)."""
+        designed = set_parameters(self.dispersed, self.design(z))
+        samples = self.chance.samples_to_verify
+        seed = self.chance.seed_to_verify + round_
+        run = monte_carlo(designed, samples, seed=seed)
+        probability = run.failure_probability()
+        low, high = probability["any"]["ci95"]
+        required = self.chance.failure_probability
+        verdict = (
+            "confirmed"
+            if high <= required
+            else ("not confirmed" if low > required else "inconclusive")
+        )
+        return {
+            "samples": samples,
+            "seed": seed,
+            "estimate": probability["any"]["estimate"],
+            "ci95": [low, high],
+            "modes": probability,
+            "verdict": verdict,
+        }

@@ -1,0 +1,155 @@
+"""Robust (chance-constrained) design: optimize_design(failure_probability=...).
+
+The reported design is checked against an independent root of the smoothed failure
+probability (scipy brentq on deployjax.failure_sensitivity over the same draws), its
+verification against a separate Monte-Carlo run, and the command line's handling of
+the options and of bad input."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+import deployjax as dj
+from deployjax._cli import main
+from optimize import (
+    ROBUST_CONSTRAINTS,
+    ChanceConstraint,
+    minimum_design,
+    optimize_design,
+    trade_study,
+)
+
+DISPERSED = dj.load_case(
+    __import__("pathlib").Path(dj.__file__).parent / "cases" / "dispersed.toml"
+)
+VELOCITY = "mortar.ejection_velocity"
+#: Small sizes: a 10 % requirement resolved by 64 draws and 2048 fresh samples.
+CHANCE = ChanceConstraint(0.1, draws=64, verification_samples=2048)
+
+
+def _strong(case):
+    """A vehicle that takes the mortar's reaction load (the default's 20 kN does
+    not), so that the failure probability is the binding constraint."""
+    return dj.set_parameter(case, "constraints.max_reaction_load", 60000.0)
+
+
+@pytest.fixture(scope="module")
+def design():
+    return optimize_design(
+        _strong(DISPERSED), system="mortar", failure_probability=CHANCE
+    )
+
+
+def _smoothed(case, velocity, draws):
+    changed = dj.set_parameter(case, VELOCITY, velocity)
+    out = dj.failure_sensitivity(
+        changed, [VELOCITY], draws, seed=CHANCE.seed, chunk_size=draws, modes=("any",)
+    )
+    return out["smoothed"]["any"]
+
+
+def test_design_is_the_root_of_the_smoothed_probability(design):
+    robust = design.robust
+    target = robust["surrogate_target"]
+    assert 0 < target <= 3 * CHANCE.failure_probability
+    case = _strong(DISPERSED)
+    velocity = design.design[VELOCITY]
+    # The weight grows with the ejection velocity (eq. (9) structure) and the
+    # smoothed probability falls with it: the lightest design meeting the target is
+    # the root, found here independently by bracketing.
+    root = brentq(
+        lambda v: _smoothed(case, v, CHANCE.draws) - target,
+        velocity - 3.0,
+        velocity + 3.0,
+        xtol=1e-10,
+    )
+    np.testing.assert_allclose(velocity, root, rtol=1e-6)
+    np.testing.assert_allclose(robust["surrogate"], target, rtol=1e-5)
+    lighter = dj.set_parameter(case, VELOCITY, velocity * (1 - 1e-3))
+    assert dj.reaction_load(lighter) < design.reaction_load
+    assert design.feasible and design.active == ("failure_probability",)
+    assert set(design.margins) == set(ROBUST_CONSTRAINTS)
+    assert design.margins["failure_probability"] >= 0
+
+
+def test_verification_is_an_independent_monte_carlo(design):
+    check = design.robust["verification"]
+    assert check["samples"] == 2048
+    assert check["seed"] != CHANCE.seed
+    again = dj.monte_carlo(design.case, check["samples"], seed=check["seed"])
+    probability = again.failure_probability()["any"]
+    assert probability["estimate"] == check["estimate"]
+    low, high = check["ci95"]
+    assert low <= check["estimate"] <= high
+    expected = (
+        "confirmed"
+        if high <= CHANCE.failure_probability
+        else ("not confirmed" if low > CHANCE.failure_probability else "inconclusive")
+    )
+    assert check["verdict"] == expected
+    # The result the optimizer aims for: confirmed, and not wastefully far below P.
+    assert check["verdict"] == "confirmed"
+    assert check["estimate"] > 0.25 * CHANCE.failure_probability
+
+
+def test_robust_design_needs_a_margin_over_the_nominal_minimum(design):
+    # The nominal minimum (root finding on the binding constraint at the nominal
+    # parameters) fails about half the dispersed deployments; the robust design
+    # needs a margin above it.
+    nominal = minimum_design(
+        _strong(DISPERSED).without_study_settings(), system="mortar"
+    )
+    assert nominal.feasible and nominal.value is not None
+    assert design.design[VELOCITY] > nominal.value * 1.02
+
+
+def test_cli_json_and_trade(design, capsys, tmp_path):
+    path = tmp_path / "strong.toml"
+    dj.save_case(_strong(DISPERSED), path)
+    args = ["--failure-probability", "0.1", "--draws", "64"]
+    args += ["--verification-samples", "2048", "--json"]
+    assert main(["optimize", str(path), "--system", "mortar", *args]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["robust"]) >= {
+        "failure_probability",
+        "draws",
+        "surrogate",
+        "surrogate_target",
+        "verification",
+    }
+    np.testing.assert_allclose(
+        out["design"][VELOCITY], design.design[VELOCITY], rtol=1e-12
+    )
+    assert out["robust"]["verification"] == design.robust["verification"]
+    study = trade_study(
+        _strong(DISPERSED), systems=["mortar"], failure_probability=CHANCE
+    )
+    assert study.recommended == "mortar"
+    rows = dict(study.rows())
+    assert "confirmed" in rows["P(failure) verified"][0]
+    assert "independent Monte Carlo" in study.reasons[1]
+
+
+def test_bad_input(capsys, tmp_path):
+    for bad in ("1.5", "0", "x"):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["optimize", "--failure-probability", bad])
+        assert exit_info.value.code == 2
+    capsys.readouterr()
+    nominal = tmp_path / "nominal.toml"
+    nominal.write_text(dj.default_case_text())
+    assert main(["optimize", str(nominal), "--failure-probability", "0.1"]) == 2
+    assert "[[dispersions]]" in capsys.readouterr().err
+    assert (
+        main(["trade", "--failure-probability", "0.1", "--sweep", "deployment-time"])
+        == 2
+    )
+    assert "--sweep" in capsys.readouterr().err
+    for kwargs in (
+        {"failure_probability": 1.0},
+        {"failure_probability": 0.1, "draws": 0},
+    ):
+        with pytest.raises(ValueError, match="must be"):
+            ChanceConstraint(**kwargs)
