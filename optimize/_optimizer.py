@@ -7,8 +7,9 @@ the constraint margins of :func:`optimize.constraint_margins` being >= 0.
 Method:
 
 1. **Augmented Lagrangian** (Powell-Hestenes-Rockafellar, for inequalities) of the
-   scaled objective and margins, minimized by projected Adam (optax) in normalised
-   coordinates ``z`` in [0, 1] (logarithmic between positive bounds); multipliers are
+   scaled objective and margins, minimized by projected L-BFGS (optax's
+   ``scale_by_lbfgs`` with Armijo backtracking) in normalised coordinates ``z`` in
+   [0, 1] (logarithmic between positive bounds); multipliers are
    updated after each inner run and the penalty grows when the violation does not
    shrink, so the iterates converge onto the constraint boundary rather than near it.
    Value and gradient come from one forward-mode pass through the diffrax simulation
@@ -25,6 +26,12 @@ Method:
    result is reported infeasible: the iterate that violates the fewest constraints
    (then the least), with every violated constraint and its margin. A design
    reported feasible always passes the plain simulation.
+
+Robust design (``failure_probability``, :mod:`optimize._robust`) runs the same
+method on :class:`~optimize._robust.RobustProblem` (the smoothed failure probability
+over fixed draws, by reverse mode), first on a subset of the draws, then verifies
+the design by an independent Monte Carlo and calibrates the surrogate's target
+against it.
 """
 
 from __future__ import annotations
@@ -294,13 +301,29 @@ def _robust_result(problem, system, z, margins, history, options) -> OptimizedDe
             break
         factor = 0.9 * aim / estimate if estimate > 0 and aim > 0 else 2.0
         problem.target = min(problem.target * min(max(factor, 0.1), 3.0), 0.999)
-        z, margins = _solve(problem, z, history, warm=True, **options)
+        z, margins = _retarget(problem, z, margins, history, options)
     confirmed = [r for r in rounds if r[3]["verification"]["verdict"] == "confirmed"]
     _, z, margins, robust = (
         min(confirmed, key=lambda r: r[0]) if confirmed else rounds[-1]
     )
     problem.target = robust["surrogate_target"]
     return _result(problem, system, z, margins, history, robust=robust)
+
+
+def _retarget(problem, z, margins, history, options):
+    """The design for a new surrogate target: Gauss-Newton projection from the
+    previous design onto its active constraints at the new target (the new
+    optimum when the active set does not change; few evaluations), else a
+    warm-started solve."""
+    scaled = np.array([margins[c] for c in problem.constraints]) / problem.scales
+    active = np.abs(scaled) < 1e-4
+    if active.any():
+        projected = _polish(problem, z, active.astype(float))
+        new = problem.verify(projected)
+        scaled = np.array([new[c] for c in problem.constraints]) / problem.scales
+        if _feasible(new) and np.all(scaled[active] < 1e-4):
+            return projected, new
+    return _solve(problem, z, history, warm=True, **options)
 
 
 def _solve(
@@ -386,15 +409,22 @@ def _solve(
             if size > max_step:
                 direction *= max_step / size
             step, accepted = 1.0, None
-            while step > problem.min_step and problem.evaluations < max_iterations:
+            slope = gradient @ direction
+            while step > 1e-10 and problem.evaluations < max_iterations:
                 trial = np.clip(z + step * direction, 0.0, 1.0)
                 ok, *outputs = evaluate(trial)
+                shrink = 0.5
                 if ok:
                     trial_value, trial_gradient = lagrangian(*outputs)
                     if trial_value <= value + 1e-4 * gradient @ (trial - z):
                         accepted = (trial, outputs, trial_value, trial_gradient)
                         break
-                step *= 0.5
+                    # Backtrack to the minimum of the quadratic through the value,
+                    # the slope and the trial (within [0.01, 0.5] of the step).
+                    curvature = trial_value - value - slope * step
+                    if curvature > 0:
+                        shrink = -slope * step / (2 * curvature)
+                step *= min(max(shrink, 0.01), 0.5)
             if accepted is None:
                 break
             moved = np.max(np.abs(accepted[0] - z))

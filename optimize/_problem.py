@@ -68,12 +68,9 @@ class DesignProblem:
     Attributes:
         constraints: the names of the margins ``evaluate`` returns, in order.
         scales: each margin's scale (violations are measured in these units).
-        min_step: the line search's shortest trial step.
     """
 
     constraints: tuple[str, ...] = CONSTRAINTS
-    #: Shortest step of the line search (a fraction of the L-BFGS step).
-    min_step: float = 1e-10
 
     def __init__(self, case: Case, variables: tuple[DesignVariable, ...]):
         self.original = case

@@ -126,8 +126,6 @@ class RobustProblem(DesignProblem):
     ``reaction_load`` (at the nominal design, eq. (9), N)."""
 
     constraints = ROBUST_CONSTRAINTS
-    #: Evaluations cost about a second: at most ten halvings of a step.
-    min_step = 1e-3
 
     def __init__(
         self,

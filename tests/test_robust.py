@@ -16,7 +16,6 @@ from deployjax._cli import main
 from optimize import (
     ROBUST_CONSTRAINTS,
     ChanceConstraint,
-    minimum_design,
     optimize_design,
     trade_study,
 )
@@ -95,14 +94,17 @@ def test_verification_is_an_independent_monte_carlo(design):
 
 
 def test_robust_design_needs_a_margin_over_the_nominal_minimum(design):
-    # The nominal minimum (root finding on the binding constraint at the nominal
-    # parameters) fails about half the dispersed deployments; the robust design
-    # needs a margin above it.
-    nominal = minimum_design(
-        _strong(DISPERSED).without_study_settings(), system="mortar"
-    )
-    assert nominal.feasible and nominal.value is not None
-    assert design.design[VELOCITY] > nominal.value * 1.02
+    # The nominal minimum (lines just taut at the nominal parameters, by bracketing
+    # on the plain simulation) fails about half the dispersed deployments; the
+    # robust design needs a margin above it.
+    nominal = _strong(DISPERSED).without_study_settings()
+
+    def tension(v):
+        changed = dj.set_parameter(nominal, VELOCITY, v)
+        return float(dj.simulate(changed, save_series=False).min_tension)
+
+    minimum = brentq(tension, 30.0, 42.0, xtol=1e-8)
+    assert design.design[VELOCITY] > minimum * 1.02
 
 
 def test_cli_json_and_trade(design, capsys, tmp_path):
