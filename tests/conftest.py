@@ -22,3 +22,18 @@ def _default_dict():
     if not hasattr(_default_dict, "cache"):
         _default_dict.cache = tomllib.loads(DEFAULT_CASE.read_text())
     return _default_dict.cache
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Groups for ``pytest-xdist --dist loadgroup`` (the suite runs on every core):
+    a test module's tests stay on one worker (its module-scoped fixtures are
+    computed once), and each notebook is a group of its own (they are the slowest
+    tests)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group"):
+            continue
+        name = item.module.__name__ if item.module else item.nodeid
+        if name.endswith("test_notebooks") and "[" in item.name:
+            name = item.name
+        item.add_marker(pytest.mark.xdist_group(name))
