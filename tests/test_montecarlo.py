@@ -71,6 +71,18 @@ def test_results_do_not_depend_on_chunking_or_sample_count(dispersed, run16):
     assert not np.array_equal(other_seed.values, run16.values)
 
 
+def test_results_do_not_depend_on_the_batch_step_budget(dispersed, run16):
+    # Chunks run first with BATCH_MAX_STEPS steps per segment and rerun the samples
+    # that run out with simulation.max_steps: 4 steps sends every sample through
+    # the rerun, the case's own budget skips the first pass.
+    assert run16.outcomes()["solver_failure"] == 0
+    for budget in (4, dispersed.simulation.max_steps):
+        other = dj.monte_carlo(
+            dispersed, N, seed=3, chunk_size=CHUNK, batch_max_steps=budget
+        )
+        _assert_same(run16, other, rtol=0.0)
+
+
 def test_four_devices_give_the_same_results(run16, tmp_path):
     script = f"""
 import json, jax, numpy as np, deployjax as dj
