@@ -1321,6 +1321,13 @@ def print_table(info: dict, rows: list[dict], quick: bool) -> None:
         print("  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)))
 
 
+def _previous_entry(path: Path, key: str) -> dict:
+    try:
+        return json.loads(path.read_text())["devices"][key]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
 def write_results(path: Path, key: str, entry: dict) -> None:
     data = {}
     if path.exists():
@@ -1406,9 +1413,18 @@ def main(argv=None) -> int:
             log(f"{name} failed: {type(error).__name__}: {error}")
         sections[name]["section_wall_s"] = time.perf_counter() - start
         log(f"{name} done in {sections[name]['section_wall_s']:.0f} s")
+    key = device_key(info) + (" [quick]" if args.quick else "")
+    # Skipped sections keep their figures from this device's previous entry.
+    previous = _previous_entry(Path(args.output), key)
+    for name in sorted(skip):
+        if name in previous.get("sections", {}):
+            sections[name] = {
+                **previous["sections"][name],
+                "carried_over_from": previous.get("date"),
+            }
+    sections = {name: sections[name] for name in SECTIONS if name in sections}
     rows = summary_rows(sections)
     print_table(info, rows, args.quick)
-    key = device_key(info) + (" [quick]" if args.quick else "")
     entry = {
         "machine": info,
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
