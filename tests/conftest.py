@@ -24,12 +24,32 @@ def _default_dict():
     return _default_dict.cache
 
 
+#: Test modules that take minutes: scheduled first, with the notebooks, so that the
+#: workers finish together.
+SLOW_MODULES = (
+    "test_optimizer",
+    "test_robust",
+    "test_montecarlo",
+    "test_groundtest",
+    "test_gradients",
+    "test_minimum",
+    "test_cli",
+)
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Groups for ``pytest-xdist --dist loadgroup`` (the suite runs on every core):
     a test module's tests stay on one worker (its module-scoped fixtures are
     computed once), and each notebook is a group of its own (they are the slowest
-    tests)."""
+    tests). The slowest groups run first."""
+
+    def rank(item):
+        module = item.module.__name__ if item.module else ""
+        if module.endswith("test_notebooks"):
+            return 0
+        return 1 if module.rsplit(".", 1)[-1] in SLOW_MODULES else 2
+
     for item in items:
         if item.get_closest_marker("xdist_group"):
             continue
@@ -37,3 +57,4 @@ def pytest_collection_modifyitems(config, items):
         if name.endswith("test_notebooks") and "[" in item.name:
             name = item.name
         item.add_marker(pytest.mark.xdist_group(name))
+    items.sort(key=rank)
