@@ -487,8 +487,10 @@ def _smooth_chunk(x, paths, indices, weights, key, case, lows, highs, smoothing,
     total = _smooth_total(
         x, paths, indices, weights, key, case, lows, highs, smoothing, modes
     )
-    value, status = total(x)
-    return value, jax.jacrev(total, has_aux=True)(x)[0], status
+    # One forward pass: the value and the pullbacks of every mode from one vjp.
+    value, pullback, status = jax.vjp(total, x, has_aux=True)
+    (jacobian,) = jax.vmap(pullback)(jnp.eye(value.shape[0], dtype=value.dtype))
+    return value, jacobian, status
 
 
 def failure_sensitivity(
