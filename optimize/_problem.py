@@ -104,6 +104,12 @@ class DesignProblem:
             _design_values(np.asarray(z), self.lows, self.highs, self.log, xp=np)
         )
 
+    @property
+    def compiled(self) -> tuple:
+        """The arguments after z of the compiled evaluators: the case and the
+        design-coordinate map."""
+        return (self.case, self.lows, self.highs, self.paths, self.log)
+
     def coordinates(self, values) -> np.ndarray:
         return _design_coordinates(
             np.asarray(values, float), self.lows, self.highs, np.array(self.log)
@@ -115,14 +121,7 @@ class DesignProblem:
     def evaluate(self, z):
         """(objective, margins, d objective / dz, d margins / dz, status)."""
         self.evaluations += 1
-        out, jacobian, status = _evaluate(
-            jnp.asarray(z, float),
-            self.case,
-            self.lows,
-            self.highs,
-            self.paths,
-            self.log,
-        )
+        out, jacobian, status = _evaluate(jnp.asarray(z, float), *self.compiled)
         out, jacobian = np.asarray(out), np.asarray(jacobian)
         return out[0], out[1:], jacobian[0], jacobian[1:], status_name(status)
 

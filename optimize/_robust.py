@@ -150,10 +150,15 @@ class RobustProblem(DesignProblem):
         coarse = max(chunk, -(-(self.draws // 8) // chunk) * chunk)
         self.coarse_draws = coarse if self.draws > 2 * chunk else self.draws
         self.scales = np.array([1.0, float(case.constraints.max_reaction_load)])
+        self._last_surrogate = None
 
     def surrogate(self, z) -> tuple[float, np.ndarray]:
         """The smoothed failure probability over the fixed draws at z, and its
-        gradient in z."""
+        gradient with respect to the design values. The last call is remembered:
+        the optimizer verifies the point it has just evaluated."""
+        key = (np.asarray(z, float).tobytes(), self.draws)
+        if self._last_surrogate is not None and self._last_surrogate[0] == key:
+            return self._last_surrogate[1]
         designed = set_parameters(self.dispersed, self.design(z))
         result = failure_sensitivity(
             designed,
@@ -165,18 +170,12 @@ class RobustProblem(DesignProblem):
             modes=("any",),
         )
         gradient = np.array([result["gradient"]["any"][p] for p in self.paths])
-        return result["smoothed"]["any"], gradient
+        self._last_surrogate = (key, (result["smoothed"]["any"], gradient))
+        return self._last_surrogate[1]
 
     def evaluate(self, z):
         self.evaluations += 1
-        out, jacobian, dvalues = _closed_form(
-            jnp.asarray(z, float),
-            self.case,
-            self.lows,
-            self.highs,
-            self.paths,
-            self.log,
-        )
+        out, jacobian, dvalues = _closed_form(jnp.asarray(z, float), *self.compiled)
         out, jacobian, dvalues = map(np.asarray, (out, jacobian, dvalues))
         probability, gradient = self.surrogate(z)
         probability = max(probability, _TINY)

@@ -68,6 +68,8 @@ def test_design_is_the_root_of_the_smoothed_probability(design):
     np.testing.assert_allclose(robust["surrogate"], target, rtol=1e-5)
     lighter = dj.set_parameter(case, VELOCITY, velocity * (1 - 1e-3))
     assert dj.reaction_load(lighter) < design.reaction_load
+    # ... and a lighter design misses the target: the constraint is active.
+    assert _smoothed(case, velocity * (1 - 1e-3), CHANCE.draws) > target
     assert design.feasible and design.active == ("failure_probability",)
     assert set(design.margins) == set(ROBUST_CONSTRAINTS)
     assert design.margins["failure_probability"] >= 0
