@@ -30,7 +30,6 @@ from ._status import STATUS_NAMES, Status
 __all__ = [
     "FAILURE_MODES",
     "MonteCarloResult",
-    "BATCH_MAX_STEPS",
     "SMOOTHING",
     "draw_samples",
     "failure_sensitivity",
@@ -114,39 +113,10 @@ def _run_chunk(indices, key, case, dispersions, lows, highs):
     return jax.vmap(one)(indices)
 
 
-#: Solver steps per segment of a Monte-Carlo chunk's first pass. Under vmap every
-#: iteration of the solver's loop carries the saved-step buffers of every lane
-#: (``max_steps`` points each), so a short buffer is about ten times faster than
-#: the default 1024; the samples that need more steps (status ``solver_failure``)
-#: are run again with the case's ``simulation.max_steps``, so the results are
-#: those of the case's setting.
-BATCH_MAX_STEPS = 64
-
-
-def _with_max_steps(case: Case, max_steps: int) -> Case:
-    simulation = dataclasses.replace(case.simulation, max_steps=max_steps)
-    return eqx.tree_at(lambda c: c.simulation, case, simulation)
-
-
-def _run_samples(indices, key, case, dispersions, lows, highs, batch_max_steps):
-    """One chunk's outputs (host arrays): first with ``batch_max_steps`` per
-    segment, then the lanes that ran out of steps again with the case's own."""
-    if case.simulation.max_steps <= batch_max_steps:
-        out = _run_chunk(indices, key, case, dispersions, lows, highs)
-        return [np.asarray(o) for o in jax.device_get(out)]
-    quick = _with_max_steps(case, batch_max_steps)
-    out = _run_chunk(indices, key, quick, dispersions, lows, highs)
-    out = [np.array(o) for o in jax.device_get(out)]
-    short = np.flatnonzero(out[1] == int(Status.solver_failure._value))
-    if short.size:
-        host = np.asarray(jax.device_get(indices))
-        again = np.full(host.shape, host[short[0]])  # same chunk shape: one compile
-        again[: short.size] = host[short]
-        again = jax.device_put(jnp.asarray(again), indices.sharding)
-        redo = jax.device_get(_run_chunk(again, key, case, dispersions, lows, highs))
-        for field, values in zip(out, redo, strict=True):
-            field[short] = np.asarray(values)[: short.size]
-    return out
+def _run_samples(indices, key, case, dispersions, lows, highs):
+    """One chunk's outputs, as host arrays."""
+    out = _run_chunk(indices, key, case, dispersions, lows, highs)
+    return [np.asarray(o) for o in jax.device_get(out)]
 
 
 def draw_samples(case: Case, indices, seed: int = 0) -> dict[str, np.ndarray]:
@@ -343,7 +313,6 @@ def monte_carlo(
     chunk_size: int = 1024,
     devices=None,
     callback: Callable[[int, int], None] | None = None,
-    batch_max_steps: int = BATCH_MAX_STEPS,
 ) -> MonteCarloResult:
     """Simulate ``samples`` dispersed copies of ``case``.
 
@@ -354,14 +323,11 @@ def monte_carlo(
         system: the system to simulate (default ``case.deployment.system``).
         chunk_size: samples per compiled batch (rounded up to a multiple of the
             number of devices); memory grows with it (the solver keeps every step of
-            every sample in a chunk for the minimum tension).
+            every sample in a chunk).
         devices: the devices to shard each chunk over (default: all local
             devices, ``jax.local_devices()``).
         callback: called with (samples done by this process, samples) after each
             chunk.
-        batch_max_steps: solver steps per segment of each chunk's first pass
-            (:data:`BATCH_MAX_STEPS`); samples that need more are run again with
-            ``simulation.max_steps``. Only speed depends on it.
 
     Under ``jax.distributed`` (several processes, e.g. one per host), process p runs
     chunks p, p + P, ... on its own local devices, and the per-sample results are
@@ -397,9 +363,7 @@ def monte_carlo(
         indices = np.minimum(np.arange(first, first + chunk), samples - 1)  # padded
         indices = jax.device_put(jnp.asarray(indices), sharding)
         outputs.append(
-            _run_samples(
-                indices, key, base, case.dispersions, lows, highs, batch_max_steps
-            )
+            _run_samples(indices, key, base, case.dispersions, lows, highs)
         )
         if not compile_time:
             compile_time = time.perf_counter() - start
@@ -409,9 +373,7 @@ def monte_carlo(
     if not outputs:  # more processes than chunks: chunk 0 gives the shapes only
         indices = jax.device_put(jnp.zeros(chunk, int), sharding)
         outputs.append(
-            _run_samples(
-                indices, key, base, case.dispersions, lows, highs, batch_max_steps
-            )
+            _run_samples(indices, key, base, case.dispersions, lows, highs)
         )
     fields = _gather(outputs, samples, chunk, processes)
     elapsed = time.perf_counter() - start
@@ -470,11 +432,10 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing,
             values = _draw(index, key, base, dispersions, lows, highs)
             sample = set_parameters(base, {p: values[j] for j, p in enumerate(names)})
             result = simulate_case(sample, save_series=False)
-            smooth = _smooth_failure(result, sample, smoothing)[jnp.asarray(modes)]
-            return smooth, result.status._value
+            return _smooth_failure(result, sample, smoothing)[jnp.asarray(modes)]
 
-        smooth, status = jax.vmap(one)(indices)
-        return jnp.sum(smooth * weights[:, None], axis=0), status
+        smooth = jax.vmap(one)(indices)
+        return jnp.sum(smooth * weights[:, None], axis=0)
 
     return total
 
@@ -488,9 +449,9 @@ def _smooth_chunk(x, paths, indices, weights, key, case, lows, highs, smoothing,
         x, paths, indices, weights, key, case, lows, highs, smoothing, modes
     )
     # One forward pass: the value and the pullbacks of every mode from one vjp.
-    value, pullback, status = jax.vjp(total, x, has_aux=True)
+    value, pullback = jax.vjp(total, x)
     (jacobian,) = jax.vmap(pullback)(jnp.eye(value.shape[0], dtype=value.dtype))
-    return value, jacobian, status
+    return value, jacobian
 
 
 def failure_sensitivity(
@@ -502,7 +463,6 @@ def failure_sensitivity(
     chunk_size: int = 512,
     smoothing: dict[str, float] | None = None,
     modes: tuple[str, ...] = FAILURE_MODES,
-    batch_max_steps: int = BATCH_MAX_STEPS,
 ) -> dict:
     """d P(failure) / d parameter by differentiating smoothed failure indicators
     over a fixed set of draws (common random numbers: samples 0 .. samples - 1 of
@@ -520,7 +480,6 @@ def failure_sensitivity(
             past ``max_deployment_time``). Narrower is less biased and noisier.
         modes: the failure modes to compute (of :data:`FAILURE_MODES`; the cost is
             one backward pass per mode).
-        batch_max_steps: as for :func:`monte_carlo` (only speed depends on it).
 
     Returns:
         ``{"smoothed": {mode: P}, "gradient": {mode: {path: dP/dp}}}`` for the
@@ -546,38 +505,23 @@ def failure_sensitivity(
     value = np.zeros(len(modes))
     jacobian = np.zeros((len(modes), len(parameters)))
     widths = {k: jnp.asarray(v, float) for k, v in smoothing.items()}
-    quick = None
-    if full.simulation.max_steps > batch_max_steps:
-        quick = _with_max_steps(full, batch_max_steps)
-
-    def sums(case, indices, weights):
-        out = _smooth_chunk(
+    for first in range(0, samples, chunk):
+        indices = np.minimum(np.arange(first, first + chunk), samples - 1)
+        weights = (np.arange(first, first + chunk) < samples).astype(float)
+        v, j = _smooth_chunk(
             x,
             parameters,
             jnp.asarray(indices),
             jnp.asarray(weights),
             key,
-            case,
+            full,
             lows,
             highs,
             widths,
             mode_indices,
         )
-        return tuple(np.asarray(o) for o in out)
-
-    for first in range(0, samples, chunk):
-        indices = np.minimum(np.arange(first, first + chunk), samples - 1)
-        weights = (np.arange(first, first + chunk) < samples).astype(float)
-        # As monte_carlo: a short step budget first, the lanes that ran out of
-        # steps again with the case's (their short-budget share taken out).
-        v, j, status = sums(full if quick is None else quick, indices, weights)
-        short = (status == int(Status.solver_failure._value)) & (weights > 0)
-        if quick is not None and short.any():
-            v_short, j_short, _ = sums(quick, indices, short.astype(float))
-            v_full, j_full, _ = sums(full, indices, short.astype(float))
-            v, j = v - v_short + v_full, j - j_short + j_full
-        value += v
-        jacobian += j
+        value += np.asarray(v)
+        jacobian += np.asarray(j)
     value /= samples
     jacobian /= samples
     return {

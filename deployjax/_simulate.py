@@ -27,6 +27,7 @@ from ._dynamics import (
 )
 from ._status import Status
 from ._systems import Rocket
+from ._tracking import TensionMinimum, TrackingSolver, close
 from ._types import Array, Float, FloatScalar, IntScalar
 
 #: The default dynamics: deployment in flight, eqs. (1)-(2).
@@ -161,52 +162,6 @@ def _hermite_fill(t, values, slopes, points_per_step):
     )
 
 
-def _hermite_minimum(time, value, slope, valid):
-    """Minimum of a sampled smooth function, with the interior minima refined.
-
-    Between consecutive valid points where the slope changes from negative to
-    positive, the minimum of the cubic Hermite interpolant (values and slopes at both
-    ends) is taken: fourth-order accurate in the step size, and its derivative with
-    respect to the samples is the envelope-theorem derivative of the true minimum.
-    All masked arithmetic uses safe values first ("double where"), so gradients stay
-    finite.
-    """
-    point_value = jnp.where(valid, value, jnp.inf)
-
-    t0, t1 = time[:-1], time[1:]
-    pair = valid[:-1] & valid[1:]
-    pair = pair & (jnp.where(pair, t1 - t0, 0.0) > 0)
-    step = jnp.where(pair, t1 - t0, 1.0)
-    v0 = jnp.where(pair, value[:-1], 0.0)
-    v1 = jnp.where(pair, value[1:], 0.0)
-    d0 = jnp.where(pair, slope[:-1], 0.0) * step
-    d1 = jnp.where(pair, slope[1:], 0.0) * step
-    interior = pair & (d0 < 0) & (d1 > 0)
-    # p(s) = a s^3 + b s^2 + c s + v0 on s in [0, 1].
-    a = 2.0 * (v0 - v1) + d0 + d1
-    b = 3.0 * (v1 - v0) - 2.0 * d0 - d1
-    c = d0
-    disc = b**2 - 3.0 * a * c
-    ok = interior & (disc > 0)
-    root = jnp.sqrt(jnp.where(ok, disc, 1.0))
-    denominator = b + root
-    ok = ok & (denominator > 0)
-    # The root of p'(s) = 3 a s^2 + 2 b s + c at which p'' > 0, rationalised so that
-    # it also holds when a -> 0.
-    s = jnp.clip(-c / jnp.where(ok, denominator, 1.0), 0.0, 1.0)
-    cubic_value = ((a * s + b) * s + c) * s + v0
-    interval_value = jnp.where(ok, cubic_value, jnp.inf)
-    interval_time = jnp.where(ok, jnp.where(pair, t0, 0.0) + s * step, 0.0)
-
-    values = jnp.concatenate([point_value, interval_value])
-    times = jnp.concatenate([jnp.where(valid, time, 0.0), interval_time])
-    index = jnp.argmin(values)
-    n = time.shape[0]
-    is_interval = index >= n
-    start = jnp.where(is_interval, index - n, index)
-    return values[index], times[index], start, is_interval
-
-
 def _interpolate(query, times, values, slopes, valid):
     """Cubic Hermite interpolation of ``values`` (points x 4) at the times ``query``
     from samples at sorted ``times`` with derivatives ``slopes``; returns which query
@@ -252,19 +207,21 @@ def _runge_kutta(state, t0, t1, args, substeps: int = 4):
     return jax.lax.fori_loop(0, substeps, body, state)
 
 
-def _refine_minimum(args, value, time, times, states, start, interior):
-    """Polish an interior minimum of T_V found by :func:`_hermite_minimum`.
+def _refine_minimum(args, minimum: TensionMinimum):
+    """Polish an interior minimum of T_V found by the tracker (:mod:`._tracking`).
 
     The cubic's estimate t* of the minimum's time is kept fixed (no gradient flows
     through it: at a minimum dT_V/dt = 0, the envelope theorem), the state is
-    integrated from the step point before it to t* (:func:`_runge_kutta`), and one Newton step on
-    dT_V/dt = 0 gives ``T - T'^2 / (2 T'')``: the minimum to third order in the error
-    of t*, with the exact envelope-theorem derivative.
+    integrated from the start of the step holding it to t* (:func:`_runge_kutta`),
+    and one Newton step on dT_V/dt = 0 gives ``T - T'^2 / (2 T'')``: the minimum to
+    third order in the error of t*, with the exact envelope-theorem derivative.
     """
-    safe_start = jnp.where(interior, times[start], 0.0)
+    interior = minimum.interior
+    value, time = minimum.value, minimum.time
+    safe_start = jnp.where(interior, minimum.step_time, 0.0)
     t_star = jnp.where(interior, jax.lax.stop_gradient(time), safe_start)
     t_star = jnp.maximum(t_star, safe_start)
-    y_start = jnp.where(interior, states[start], jnp.zeros_like(states[0]))
+    y_start = jnp.where(interior, minimum.step_state, jnp.zeros_like(minimum.step_state))
     state = _runge_kutta(y_start, safe_start, t_star, args)
     tension, rate, curvature = tension_curvature(t_star, state, *args)
     convex = interior & (curvature > 0)
@@ -360,14 +317,19 @@ def simulate_case(
         root_finder=optx.Newton(rtol=1e-12, atol=1e-12),
         direction=(False, False),
     )
+    # The minimum of T_V is tracked inside the solver (TrackingSolver). The points
+    # of every step are saved only when a series or samples are asked for: under
+    # vmap the saved-step buffers (max_steps points per lane) dominate the cost.
+    save_steps = save_series or sample_times is not None
+    end = diffrax.SubSaveAt(t1=True, fn=save)
     saveat = diffrax.SaveAt(
-        subs=[
-            diffrax.SubSaveAt(t0=True, steps=True, fn=save),
-            diffrax.SubSaveAt(t1=True, fn=save),
-        ],
+        subs=[diffrax.SubSaveAt(t0=True, steps=True, fn=save), end]
+        if save_steps
+        else [end],
+        solver_state=True,
     )
     controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
-    solver = diffrax.Tsit5()
+    solver = TrackingSolver(diffrax.Tsit5())
     term = diffrax.ODETerm(vector_field)
 
     def run_segment(carry: _Carry, _):
@@ -392,9 +354,8 @@ def simulate_case(
             adjoint=adjoint,
             throw=False,
         )
-        steps, final = solution.ys
-        step_times, final_times = solution.ts
-        final_time = final_times[-1]
+        final = solution.ys[-1]
+        final_time = solution.ts[-1][-1]
         final_state = final[0][-1]
 
         ok = (solution.result == diffrax.RESULTS.successful) | (
@@ -412,29 +373,23 @@ def simulate_case(
         burnout = reached_t1 & carry.burning & (burnout_time < time_limit)
         timed_out = reached_t1 & ~burnout
 
-        # Every point of this segment, both ends included, in time order.
-        times = jnp.concatenate([step_times, final_times])
-        states = jnp.concatenate([steps[0], final[0]])
-        tensions = jnp.concatenate([steps[1], final[1]])
-        slopes = jnp.concatenate([steps[2], final[2]])
-        derivatives = jnp.concatenate([steps[3], final[3]])
-        order = jnp.argsort(times)
-        times, states = times[order], states[order]
-        tensions, slopes = tensions[order], slopes[order]
-        derivatives = derivatives[order]
-        valid = active & ok & jnp.isfinite(times)
-        seg_min, seg_min_time, start, interior = _hermite_minimum(
-            times, tensions, slopes, valid
-        )
-        seg_min, seg_min_time = _refine_minimum(
-            (case, segment, dynamics),
-            seg_min,
-            seg_min_time,
-            times,
-            states,
-            start,
-            interior,
-        )
+        valid_run = active & ok
+        minimum = close(solution.solver_state, final_time, final[1][-1], final[2][-1])
+        seg_min, seg_min_time = _refine_minimum((case, segment, dynamics), minimum)
+        seg_min = jnp.where(valid_run, seg_min, jnp.inf)
+        if save_steps:
+            # Every point of this segment, both ends included, in time order.
+            steps = solution.ys[0]
+            times = jnp.concatenate([solution.ts[0], solution.ts[1]])
+            states = jnp.concatenate([steps[0], final[0]])
+            tensions = jnp.concatenate([steps[1], final[1]])
+            slopes = jnp.concatenate([steps[2], final[2]])
+            derivatives = jnp.concatenate([steps[3], final[3]])
+            order = jnp.argsort(times)
+            times, states = times[order], states[order]
+            tensions, slopes = tensions[order], slopes[order]
+            derivatives = derivatives[order]
+            valid = valid_run & jnp.isfinite(times)
         if sample_times is None:
             samples, sampled = carry.samples, carry.sampled
         else:
@@ -466,15 +421,18 @@ def simulate_case(
             samples=samples,
             sampled=sampled,
         )
-        series = Series(
-            time=jnp.where(valid, times, jnp.inf),
-            state=jnp.where(valid[:, None], states, jnp.inf),
-            tension=jnp.where(valid, tensions, jnp.inf),
-            state_rate=jnp.where(valid[:, None], derivatives, jnp.inf),
-            tension_rate=jnp.where(valid, slopes, jnp.inf),
-            valid=valid,
-        )
-        return new, (series if save_series else None)
+        if save_series:
+            series = Series(
+                time=jnp.where(valid, times, jnp.inf),
+                state=jnp.where(valid[:, None], states, jnp.inf),
+                tension=jnp.where(valid, tensions, jnp.inf),
+                state_rate=jnp.where(valid[:, None], derivatives, jnp.inf),
+                tension_rate=jnp.where(valid, slopes, jnp.inf),
+                valid=valid,
+            )
+        else:
+            series = None
+        return new, series
 
     carry0 = _Carry(
         time=jnp.zeros_like(time_limit),

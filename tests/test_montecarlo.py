@@ -71,16 +71,18 @@ def test_results_do_not_depend_on_chunking_or_sample_count(dispersed, run16):
     assert not np.array_equal(other_seed.values, run16.values)
 
 
-def test_results_do_not_depend_on_the_batch_step_budget(dispersed, run16):
-    # Chunks run first with BATCH_MAX_STEPS steps per segment and rerun the samples
-    # that run out with simulation.max_steps: 4 steps sends every sample through
-    # the rerun, the case's own budget skips the first pass.
-    assert run16.outcomes()["solver_failure"] == 0
-    for budget in (4, dispersed.simulation.max_steps):
-        other = dj.monte_carlo(
-            dispersed, N, seed=3, chunk_size=CHUNK, batch_max_steps=budget
-        )
-        _assert_same(run16, other, rtol=0.0)
+def test_running_minimum_equals_the_minimum_over_the_saved_steps(dispersed, run16):
+    # The batch saves no step (the solver tracks the minimum of T_V itself,
+    # deployjax/_tracking.py). The saved series of the same samples, filled in by
+    # NumPy's cubic Hermite interpolation (DeploymentResult.history), must give the
+    # same minimum: up to the fill's resolution and the tracker's Newton polish.
+    drawn = dj.draw_samples(dispersed, range(N), seed=3)
+    for i in range(N):
+        values = {p: float(v[i]) for p, v in drawn.items()}
+        result = dj.simulate(dj.set_parameters(dispersed, values), save_series=True)
+        dense = result.history(points_per_step=64)["tension"]
+        assert run16.min_tension[i] <= dense.min() + 1e-9 * abs(dense.min())
+        np.testing.assert_allclose(run16.min_tension[i], dense.min(), rtol=1e-6)
 
 
 def test_four_devices_give_the_same_results(run16, tmp_path):

@@ -320,6 +320,13 @@ def test_interior_minimum_of_tension(default_dict):
     np.testing.assert_allclose(
         result.min_tension_time, ref["min_tension_time"], rtol=1e-3
     )
+    # Without the series no step is saved: the minimum is the solver's running one
+    # (deployjax/_tracking.py), and it must match the reference just as well.
+    unsaved = simulate(case, save_series=False)
+    np.testing.assert_allclose(unsaved.min_tension, ref["min_tension"], rtol=1e-7)
+    np.testing.assert_allclose(
+        unsaved.min_tension_time, ref["min_tension_time"], rtol=1e-3
+    )
     # Its derivative is the envelope-theorem one: check against finite differences.
     jacobian = result_jacobian(case)["min_tension"]
     for path in ("drogue.drag_area", "parachute.sections[1].friction", "vehicle.mass"):

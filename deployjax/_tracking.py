@@ -1,0 +1,209 @@
+"""The running minimum of the line tension T_V (eq. 4) over a diffrax solve.
+
+The minimum is tracked inside the solver's loop, in the solver state, instead of from
+the points saved at every step (``SaveAt(steps=True)``). Saved steps need a buffer of
+``max_steps`` points per lane, and under ``jax.vmap`` every iteration of the loop
+selects over the whole buffer of every lane, so a batch's cost followed
+``max_steps``. The tracker carries a few scalars.
+
+What it computes is the same as the minimum over the saved points: the smallest of
+T_V at every accepted step's end and of the minimum of the cubic Hermite interpolant
+(values and time derivatives at both ends) inside each step where dT_V/dt changes
+sign from negative to positive. A step is only *settled* into the running minimum when
+the solver takes the next one: the last accepted step may reach past an event (the
+section's end, a stall), and diffrax ends the solve there by interpolation, so its
+interval is closed afterwards with the state at the event (:func:`close`).
+"""
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._dynamics import tension_and_rate
+from ._types import Array, Float, FloatScalar
+
+__all__ = ["TensionMinimum", "TrackingSolver", "close", "interval_minimum"]
+
+
+def interval_minimum(start_time, end_time, start_value, end_value, start_slope, end_slope):
+    """The interior minimum of the cubic Hermite interpolant on [start, end].
+
+    Values and slopes (time derivatives) at both ends define the cubic; where the slope
+    changes from negative to positive inside the interval, its minimum is returned
+    (fourth-order accurate in the step size; its derivative with respect to the end
+    values is the envelope-theorem derivative of the true minimum). Returns
+    ``(value, time, found)``; ``value`` is ``inf`` where no interior minimum exists.
+    Works elementwise on arrays. Masked arithmetic uses safe values first ("double
+    where"), so gradients stay finite.
+    """
+    pair = end_time - start_time > 0
+    step = jnp.where(pair, end_time - start_time, 1.0)
+    v0 = jnp.where(pair, start_value, 0.0)
+    v1 = jnp.where(pair, end_value, 0.0)
+    d0 = jnp.where(pair, start_slope, 0.0) * step
+    d1 = jnp.where(pair, end_slope, 0.0) * step
+    interior = pair & (d0 < 0) & (d1 > 0)
+    # p(s) = a s^3 + b s^2 + c s + v0 on s in [0, 1].
+    a = 2.0 * (v0 - v1) + d0 + d1
+    b = 3.0 * (v1 - v0) - 2.0 * d0 - d1
+    c = d0
+    disc = b**2 - 3.0 * a * c
+    ok = interior & (disc > 0)
+    root = jnp.sqrt(jnp.where(ok, disc, 1.0))
+    denominator = b + root
+    ok = ok & (denominator > 0)
+    # The root of p'(s) = 3 a s^2 + 2 b s + c at which p'' > 0, rationalised so that
+    # it also holds when a -> 0.
+    s = jnp.clip(-c / jnp.where(ok, denominator, 1.0), 0.0, 1.0)
+    cubic_value = ((a * s + b) * s + c) * s + v0
+    value = jnp.where(ok, cubic_value, jnp.inf)
+    time = jnp.where(ok, jnp.where(pair, start_time, 0.0) + s * step, 0.0)
+    return value, time, ok
+
+
+class TensionMinimum(eqx.Module):
+    """The smallest T_V found so far (N) and where.
+
+    Attributes:
+        value: the minimum (N); ``inf`` before any point.
+        time: when it occurs (s).
+        interior: whether it is an interior minimum of a step's cubic (then
+            ``step_time`` and ``step_state`` are that step's start, from which
+            the minimum is polished) rather than a step point.
+        step_time, step_state: start of the step holding an interior minimum.
+    """
+
+    value: FloatScalar
+    time: FloatScalar
+    interior: Array
+    step_time: FloatScalar
+    step_state: Float[Array, "4"]
+
+    def update(self, value, time, interior, step_time, step_state) -> "TensionMinimum":
+        """This minimum or the candidate, whichever is smaller (the earlier on ties)."""
+        better = value < self.value
+        pick = lambda new, old: jnp.where(better, new, old)  # noqa: E731
+        return TensionMinimum(
+            value=pick(value, self.value),
+            time=pick(time, self.time),
+            interior=pick(interior, self.interior),
+            step_time=pick(step_time, self.step_time),
+            step_state=pick(step_state, self.step_state),
+        )
+
+    def with_interval(self, t0, y0, tension0, slope0, t1, tension1, slope1):
+        """Settle the step from (t0, y0) to t1: its interior minimum, then its end."""
+        value, time, found = interval_minimum(t0, t1, tension0, tension1, slope0, slope1)
+        out = self.update(value, time, found, t0, y0)
+        return out.update(tension1, t1, jnp.asarray(False), t0, y0)
+
+
+class _TrackerState(eqx.Module):
+    minimum: TensionMinimum  # over t0 and every settled step
+    # The last accepted step: its start (time, state, T_V, dT_V/dt) and its end's
+    # T_V and dT_V/dt (its end time and state are the next step's t0 and y0).
+    start_time: FloatScalar
+    start_state: Float[Array, "4"]
+    start_tension: FloatScalar
+    start_slope: FloatScalar
+    end_tension: FloatScalar
+    end_slope: FloatScalar
+
+
+class TrackingSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolver):
+    """A diffrax solver that wraps another and tracks the minimum of T_V.
+
+    ``args`` of the solve must be ``(case, segment, dynamics)``, the arguments of
+    :func:`~deployjax._dynamics.tension_and_rate`. Read the result with
+    ``SaveAt(solver_state=True)`` and :func:`close`.
+    """
+
+    solver: diffrax.AbstractSolver
+
+    @property
+    def term_structure(self):
+        return self.solver.term_structure
+
+    @property
+    def interpolation_cls(self):  # pyright: ignore
+        return self.solver.interpolation_cls
+
+    @property
+    def term_compatible_contr_kwargs(self):
+        return self.solver.term_compatible_contr_kwargs
+
+    def order(self, terms):
+        return self.solver.order(terms)
+
+    def strong_order(self, terms):
+        return self.solver.strong_order(terms)
+
+    def error_order(self, terms):
+        return self.solver.error_order(terms)
+
+    def init(self, terms, t0, t1, y0, args):
+        tension, slope = tension_and_rate(t0, y0, *args)
+        t0 = jnp.asarray(t0, dtype=jnp.result_type(tension))
+        nothing = TensionMinimum(
+            value=jnp.full_like(tension, jnp.inf),
+            time=t0,
+            interior=jnp.asarray(False),
+            step_time=t0,
+            step_state=y0,
+        )
+        tracker = _TrackerState(
+            minimum=nothing.update(tension, t0, jnp.asarray(False), t0, y0),
+            start_time=t0,
+            start_state=y0,
+            start_tension=tension,
+            start_slope=slope,
+            end_tension=tension,
+            end_slope=slope,
+        )
+        return self.solver.init(terms, t0, t1, y0, args), tracker
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        inner, tracker = solver_state
+        y1, y_error, dense_info, inner, result = self.solver.step(
+            terms, t0, t1, y0, args, inner, made_jump
+        )
+        tension1, slope1 = tension_and_rate(t1, y1, *args)
+        # The previous step is inside the solve (the solver went on from it).
+        minimum = tracker.minimum.with_interval(
+            tracker.start_time,
+            tracker.start_state,
+            tracker.start_tension,
+            tracker.start_slope,
+            t0,
+            tracker.end_tension,
+            tracker.end_slope,
+        )
+        tracker = _TrackerState(
+            minimum=minimum,
+            start_time=jnp.asarray(t0, dtype=tracker.start_time.dtype),
+            start_state=y0,
+            start_tension=tracker.end_tension,
+            start_slope=tracker.end_slope,
+            end_tension=tension1,
+            end_slope=slope1,
+        )
+        return y1, y_error, dense_info, (inner, tracker), result
+
+    def func(self, terms, t0, y0, args):
+        return self.solver.func(terms, t0, y0, args)
+
+
+def close(solver_state, final_time, final_tension, final_slope) -> TensionMinimum:
+    """The minimum over the whole solve, from the final ``solver_state`` of a
+    :class:`TrackingSolver` and T_V, dT_V/dt at the solve's end (which may lie inside
+    the last step, at an event)."""
+    _, tracker = solver_state
+    return tracker.minimum.with_interval(
+        tracker.start_time,
+        tracker.start_state,
+        tracker.start_tension,
+        tracker.start_slope,
+        final_time,
+        final_tension,
+        final_slope,
+    )
