@@ -362,9 +362,7 @@ def monte_carlo(
         first = k * chunk
         indices = np.minimum(np.arange(first, first + chunk), samples - 1)  # padded
         indices = jax.device_put(jnp.asarray(indices), sharding)
-        outputs.append(
-            _run_samples(indices, key, base, case.dispersions, lows, highs)
-        )
+        outputs.append(_run_samples(indices, key, base, case.dispersions, lows, highs))
         if not compile_time:
             compile_time = time.perf_counter() - start
         done += min(chunk, samples - first)
@@ -372,9 +370,7 @@ def monte_carlo(
             callback(done, samples)
     if not outputs:  # more processes than chunks: chunk 0 gives the shapes only
         indices = jax.device_put(jnp.zeros(chunk, int), sharding)
-        outputs.append(
-            _run_samples(indices, key, base, case.dispersions, lows, highs)
-        )
+        outputs.append(_run_samples(indices, key, base, case.dispersions, lows, highs))
     fields = _gather(outputs, samples, chunk, processes)
     elapsed = time.perf_counter() - start
     values, status, deployment_time, min_tension, rate_at_end = fields

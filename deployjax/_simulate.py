@@ -221,7 +221,9 @@ def _refine_minimum(args, minimum: TensionMinimum):
     safe_start = jnp.where(interior, minimum.step_time, 0.0)
     t_star = jnp.where(interior, jax.lax.stop_gradient(time), safe_start)
     t_star = jnp.maximum(t_star, safe_start)
-    y_start = jnp.where(interior, minimum.step_state, jnp.zeros_like(minimum.step_state))
+    y_start = jnp.where(
+        interior, minimum.step_state, jnp.zeros_like(minimum.step_state)
+    )
     state = _runge_kutta(y_start, safe_start, t_star, args)
     tension, rate, curvature = tension_curvature(t_star, state, *args)
     convex = interior & (curvature > 0)

@@ -25,7 +25,9 @@ from ._types import Array, Float, FloatScalar
 __all__ = ["TensionMinimum", "TrackingSolver", "close", "interval_minimum"]
 
 
-def interval_minimum(start_time, end_time, start_value, end_value, start_slope, end_slope):
+def interval_minimum(
+    start_time, end_time, start_value, end_value, start_slope, end_slope
+):
     """The interior minimum of the cubic Hermite interpolant on [start, end].
 
     Values and slopes (time derivatives) at both ends define the cubic; where the slope
@@ -93,7 +95,9 @@ class TensionMinimum(eqx.Module):
 
     def with_interval(self, t0, y0, tension0, slope0, t1, tension1, slope1):
         """Settle the step from (t0, y0) to t1: its interior minimum, then its end."""
-        value, time, found = interval_minimum(t0, t1, tension0, tension1, slope0, slope1)
+        value, time, found = interval_minimum(
+            t0, t1, tension0, tension1, slope0, slope1
+        )
         out = self.update(value, time, found, t0, y0)
         return out.update(tension1, t1, jnp.asarray(False), t0, y0)
 
