@@ -27,7 +27,7 @@ from ._dynamics import (
 )
 from ._status import Status
 from ._systems import Rocket
-from ._tracking import TensionMinimum, TrackingSolver, close
+from ._tracking import TensionMinimum, close, tracking_solver
 from ._types import Array, Float, FloatScalar, IntScalar
 
 #: The default dynamics: deployment in flight, eqs. (1)-(2).
@@ -331,7 +331,7 @@ def simulate_case(
         solver_state=True,
     )
     controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol)
-    solver = TrackingSolver(diffrax.Tsit5())
+    solver = tracking_solver(adjoint)
     term = diffrax.ODETerm(vector_field)
 
     def run_segment(carry: _Carry, _):

@@ -22,7 +22,13 @@ import jax.numpy as jnp
 from ._dynamics import tension_and_rate
 from ._types import Array, Float, FloatScalar
 
-__all__ = ["TensionMinimum", "TrackingSolver", "close", "interval_minimum"]
+__all__ = [
+    "TensionMinimum",
+    "TrackingSolver",
+    "close",
+    "interval_minimum",
+    "tracking_solver",
+]
 
 
 def interval_minimum(
@@ -136,6 +142,14 @@ class TrackingSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolv
     def term_compatible_contr_kwargs(self):
         return self.solver.term_compatible_contr_kwargs
 
+    @property
+    def scan_kind(self):
+        # diffrax's adjoints treat a wrapped Runge-Kutta solver as one and read its
+        # scan_kind (ForwardMode and DirectAdjoint replace None by their own kind,
+        # which cannot be done through this property: pass the inner solver with
+        # the kind already set, see ``tracking_solver``).
+        return self.solver.scan_kind
+
     def order(self, terms):
         return self.solver.order(terms)
 
@@ -195,6 +209,17 @@ class TrackingSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolv
 
     def func(self, terms, t0, y0, args):
         return self.solver.func(terms, t0, y0, args)
+
+
+def tracking_solver(adjoint: diffrax.AbstractAdjoint) -> TrackingSolver:
+    """Tsit5 wrapped in a :class:`TrackingSolver`, with the stage loop's kind set as
+    diffrax sets it for a bare Tsit5 under ``adjoint`` ("lax" for forward mode,
+    "bounded" for DirectAdjoint, the default "checkpointed" otherwise)."""
+    if isinstance(adjoint, diffrax.ForwardMode):
+        return TrackingSolver(diffrax.Tsit5(scan_kind="lax"))
+    if isinstance(adjoint, diffrax.DirectAdjoint):
+        return TrackingSolver(diffrax.Tsit5(scan_kind="bounded"))
+    return TrackingSolver(diffrax.Tsit5())
 
 
 def close(solver_state, final_time, final_tension, final_slope) -> TensionMinimum:
