@@ -367,6 +367,17 @@ def section_throughput(ctx) -> dict:
             "outcomes_last_repeat": outcomes,
         }
         log(f"  throughput n={n}: {np.median(rates):.0f}/s")
+    if jax.devices()[0].platform == "cpu":
+        # XLA runs one computation's thunks on a thread pool as large as the
+        # process's CPUs; for these small kernels pinned processes do better.
+        n = 20000 if ctx.quick else 100000
+        out["local_processes_samples"] = n
+        out["local_processes"] = {}
+        for count in sorted({1, len(os.sched_getaffinity(0))}):
+            entry = run_local_processes(count, n, repeats)
+            out["local_processes"][str(count)] = entry
+            rate = _get(entry, "throughput_per_s", "median")
+            log(f"  {count} pinned process(es), n={n}: {rate or 0:.0f}/s")
     return out
 
 
@@ -901,6 +912,65 @@ def _run_worker(flags: str, max_steps_list, chunk, samples, repeats) -> dict:
     return parsed or {"error": done["stderr_tail"]}
 
 
+def _worker_processes(samples: int, repeats: int) -> dict:
+    """(one of P subprocesses, a jax.distributed job set up by the parent)
+    monte_carlo throughput after a warm-up run; process 0 reports."""
+    import jax
+
+    import deployjax as dj
+
+    case = dispersed_case()
+    processes = jax.process_count()
+    start = time.perf_counter()
+    dj.monte_carlo(case, 1024 * processes, seed=99)
+    first = time.perf_counter() - start
+    rates = []
+    for rep in range(repeats):
+        start = time.perf_counter()
+        result = dj.monte_carlo(case, samples, seed=rep + 1)
+        rates.append(samples / (time.perf_counter() - start))
+    return {
+        "processes": processes,
+        "cpus_of_process_0": sorted(os.sched_getaffinity(0)),
+        "throughput_per_s": spread(rates),
+        "warm_up_call_s": first,
+        "outcomes": result.outcomes(),
+    }
+
+
+def run_local_processes(processes: int, samples: int, repeats: int) -> dict:
+    """Throughput of ``processes`` pinned processes on this machine, as
+    ``deployjax montecarlo --processes`` runs them (deployjax._distributed)."""
+    from deployjax._distributed import _free_port, cpu_shares
+
+    port = _free_port()
+    argv = [sys.executable, str(Path(__file__).resolve()), "--worker", "processes"]
+    argv += ["--worker-samples", str(samples), "--worker-repeats", str(repeats)]
+    runs = []
+    for index, share in enumerate(cpu_shares(processes)):
+        env = dict(
+            os.environ,
+            DEPLOYJAX_COORDINATOR=f"127.0.0.1:{port}",
+            DEPLOYJAX_NUM_PROCESSES=str(processes),
+            DEPLOYJAX_PROCESS_ID=str(index),
+            DEPLOYJAX_CPUS=",".join(map(str, share)),
+        )
+        runs.append(
+            subprocess.Popen(
+                argv,
+                env=env,
+                cwd=ROOT,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        )
+    outputs = [run.communicate(timeout=1800) for run in runs]
+    if any(run.returncode for run in runs):
+        return {"error": " | ".join(err[-500:] for _, err in outputs)}
+    return parse_json(outputs[0][0].strip().splitlines()[-1]) or {"error": "no JSON"}
+
+
 def section_levers(ctx) -> dict:
     """Levers from the issue, measured with the library's public settings (no
     library change): max_steps, chunk size, host devices, XLA CPU flags, the
@@ -1128,7 +1198,25 @@ def summary_rows(sections: dict) -> list[dict]:
             _get(s, "median"),
             goal,
         )
-        largest = (n, s["median"])
+        largest = (f"{int(n):,} samples", s["median"])
+    for count, entry in (tp.get("local_processes") or {}).items():
+        if "throughput_per_s" not in entry:
+            continue
+        s, goal = entry["throughput_per_s"], TARGETS["throughput_1e5_per_s"]
+        label = (
+            "  1 process pinned to one core"
+            if count == "1"
+            else f"  {count} pinned processes (montecarlo --processes {count})"
+        )
+        add(
+            f"{label}, {tp['local_processes_samples']:,} samples",
+            _fmt(s, unit="/s"),
+            f">= {goal:,.0f}/s",
+            s["median"],
+            goal,
+        )
+        if count != "1" and s["median"] > (largest[1] if largest else 0):
+            largest = (f"{count} processes", s["median"])
     sp = sections.get("scipy", {})
     if sp.get("timing"):
         best = sp["best_method"]
@@ -1153,7 +1241,7 @@ def summary_rows(sections: dict) -> list[dict]:
         if largest:
             ratio = largest[1] / timing["throughput_per_s"]["median"]
             add(
-                f"throughput ratio deployjax ({int(largest[0]):,}) / scipy",
+                f"throughput ratio deployjax ({largest[0]}) / scipy",
                 f"{ratio:.3g}x",
                 f">= {TARGETS['scipy_ratio']:.0f}x",
                 ratio,
@@ -1373,6 +1461,9 @@ def main(argv=None) -> int:
 
     import deployjax  # noqa: F401  (float64 on)
 
+    if args.worker == "processes":
+        print(json.dumps(_worker_processes(args.worker_samples, args.worker_repeats)))
+        return 0
     if args.worker == "throughput":
         print(
             json.dumps(

@@ -120,6 +120,16 @@ def _cmd_montecarlo(args) -> int:
             f"{args.case}: the case has no [[dispersions]] (see the built-in "
             "deployjax/cases/dispersed.toml, the default of this command)"
         )
+    import os
+
+    if args.processes != 1 and "DEPLOYJAX_COORDINATOR" not in os.environ:
+        from ._distributed import cpu_shares, run_local_processes
+
+        try:
+            cpu_shares(args.processes)
+        except ValueError as error:
+            raise _BadInput(f"--processes: {error}") from None
+        return run_local_processes(args.argv, args.processes)
     from tqdm import tqdm
 
     from ._montecarlo import monte_carlo
@@ -561,6 +571,17 @@ def _parser() -> argparse.ArgumentParser:
     montecarlo.add_argument(
         "--samples", metavar="FILE.csv", help="write one CSV row per sample"
     )
+    montecarlo.add_argument(
+        "--processes",
+        type=int,
+        default=1,
+        metavar="P",
+        help=(
+            "run as P processes on this machine (jax.distributed), each pinned to "
+            "its share of the CPUs; faster on a CPU for large N, each process "
+            "compiles on its own (default 1)"
+        ),
+    )
     montecarlo.set_defaults(func=_cmd_montecarlo)
 
     _add_plugin_commands(commands, add_case_arguments)
@@ -594,6 +615,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``deployjax`` console script."""
     parser = _parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     from ._cache import enable_compilation_cache
 
     enable_compilation_cache()

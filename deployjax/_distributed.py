@@ -6,7 +6,16 @@ it at import time when ``DEPLOYJAX_COORDINATOR`` is set:
 
 * ``DEPLOYJAX_COORDINATOR``: ``host:port`` of process 0;
 * ``DEPLOYJAX_NUM_PROCESSES``: the number of processes;
-* ``DEPLOYJAX_PROCESS_ID``: this process's index, 0 to N - 1.
+* ``DEPLOYJAX_PROCESS_ID``: this process's index, 0 to N - 1;
+* ``DEPLOYJAX_CPUS`` (optional): the CPUs this process may run on, e.g. ``0,1``.
+
+``deployjax montecarlo --processes N`` starts such a job on one machine itself
+(:func:`run_local_processes`): one process per share of the CPUs, each pinned to
+its share. On a CPU, XLA runs the thunks of one computation concurrently on a
+thread pool as large as the process's CPUs, and for the simulation's small
+per-step kernels the hand-offs between cores cost more than they gain (measured in
+the README's "Benchmarks"); processes pinned to their own cores do not share
+anything but the final gather.
 
 On CPU the processes talk through the gloo collectives. (From Python, call
 ``jax.distributed.initialize`` yourself before ``import deployjax`` instead.)
@@ -14,7 +23,10 @@ On CPU the processes talk through the gloo collectives. (From Python, call
 
 import contextlib
 import os
+import socket
+import subprocess
 import sys
+import tempfile
 
 import jax
 
@@ -22,6 +34,7 @@ ENVIRONMENT = (
     "DEPLOYJAX_COORDINATOR",
     "DEPLOYJAX_NUM_PROCESSES",
     "DEPLOYJAX_PROCESS_ID",
+    "DEPLOYJAX_CPUS",
 )
 
 
@@ -55,8 +68,84 @@ def initialize_from_environment() -> None:
         ) from None
     if not 0 <= index < count:
         raise ValueError(f"DEPLOYJAX_PROCESS_ID must be in [0, {count}), got {index}")
+    cpus = os.environ.get("DEPLOYJAX_CPUS")
+    if cpus:
+        # Before the backend exists: XLA sizes its thread pool from the affinity.
+        os.sched_setaffinity(0, {int(c) for c in cpus.split(",")})
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     with stdout_to_stderr():
         jax.distributed.initialize(
             coordinator_address=address, num_processes=count, process_id=index
         )
+
+
+def cpu_shares(processes: int) -> list[list[int]]:
+    """This process's CPUs split into ``processes`` contiguous shares."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if not 1 <= processes <= len(cpus):
+        raise ValueError(
+            f"must be between 1 and {len(cpus)} (the CPUs available), got {processes}"
+        )
+    size, extra = divmod(len(cpus), processes)
+    shares, start = [], 0
+    for i in range(processes):
+        end = start + size + (1 if i < extra else 0)
+        shares.append(cpus[start:end])
+        start = end
+    return shares
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_local_processes(argv: list[str], processes: int) -> int:
+    """Run ``python -m deployjax *argv`` as a ``jax.distributed`` job of
+    ``processes`` processes on this machine, each pinned to its share of the CPUs
+    (:func:`cpu_shares`). Process 0 reports on this process's stdout and stderr;
+    the others' output is shown only if they fail. Returns the first non-zero exit
+    status, else 0."""
+    shares = cpu_shares(processes)
+    port = _free_port()
+    logs, runs = [], []
+    for index, share in enumerate(shares):
+        env = dict(
+            os.environ,
+            DEPLOYJAX_COORDINATOR=f"127.0.0.1:{port}",
+            DEPLOYJAX_NUM_PROCESSES=str(processes),
+            DEPLOYJAX_PROCESS_ID=str(index),
+            DEPLOYJAX_CPUS=",".join(map(str, share)),
+        )
+        log = None if index == 0 else tempfile.TemporaryFile(mode="w+")
+        logs.append(log)
+        runs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "deployjax", *argv],
+                env=env,
+                stdout=None if index == 0 else subprocess.DEVNULL,
+                stderr=log,
+            )
+        )
+    status = 0
+    try:
+        for run in runs:
+            run.wait()
+    except KeyboardInterrupt:
+        for run in runs:
+            run.kill()
+        raise
+    for index, (run, log) in enumerate(zip(runs, logs, strict=True)):
+        if run.returncode and not status:
+            status = run.returncode
+        if log is not None:
+            if run.returncode:
+                log.seek(0)
+                print(
+                    f"process {index} failed (exit status {run.returncode}):\n"
+                    + log.read()[-4000:],
+                    file=sys.stderr,
+                )
+            log.close()
+    return status

@@ -245,42 +245,27 @@ def test_montecarlo_cli_bad_input_exits_2(capsys):
     assert "-n: must be >= 1" in capsys.readouterr().err
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("localhost", 0))
-        return s.getsockname()[1]
-
-
-def test_two_processes_give_the_same_results(run16, tmp_path):
-    # jax.distributed with 2 processes on localhost (gloo collectives on CPU): each
-    # runs its share of the chunks; process 0 writes the combined samples.
-    port = _free_port()
+def test_two_processes_give_the_same_results(run16, tmp_path, capsys):
+    # `--processes 2` runs a jax.distributed job of 2 processes on localhost (gloo
+    # collectives on CPU), each pinned to its share of the CPUs (DEPLOYJAX_CPUS):
+    # each runs its share of the chunks; process 0 writes the combined samples.
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.fail("this test needs 2 CPUs (one per process)")
+    for bad in ("0", str(len(os.sched_getaffinity(0)) + 1)):
+        assert main(["montecarlo", "-n", "4", "--processes", bad]) == 2
+        assert "--processes: must be between 1 and" in capsys.readouterr().err
     common = ["-n", str(N), "--seed", "3", "--chunk-size", str(CHUNK)]
     csv_path = tmp_path / "two.csv"
-    runs = [
-        subprocess.Popen(
-            [sys.executable, "-m", "deployjax", "montecarlo", *common]
-            + ["--json", "--samples", str(csv_path)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=dict(
-                os.environ,
-                DEPLOYJAX_NO_CACHE="1",
-                DEPLOYJAX_COORDINATOR=f"localhost:{port}",
-                DEPLOYJAX_NUM_PROCESSES="2",
-                DEPLOYJAX_PROCESS_ID=str(i),
-            ),
-        )
-        for i in range(2)
-    ]
-    outs = [r.communicate(timeout=600) for r in runs]
-    for r, (_, err) in zip(runs, outs, strict=True):
-        assert r.returncode == 0, err[-3000:]
-    assert outs[1][0] == ""  # only process 0 reports
-    combined = json.loads(outs[0][0])
+    done = subprocess.run(
+        [sys.executable, "-m", "deployjax", "montecarlo", *common]
+        + ["--json", "--samples", str(csv_path), "--processes", "2"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=dict(os.environ, DEPLOYJAX_NO_CACHE="1"),
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    combined = json.loads(done.stdout)  # one JSON document: only process 0 reports
     assert combined["samples"] == N
     assert combined["outcomes"] == run16.outcomes()
     rows = [line.split(",") for line in csv_path.read_text().splitlines()[1:]]
