@@ -13,19 +13,23 @@ Method:
    updated after each inner run and the penalty grows when the violation does not
    shrink, so the iterates converge onto the constraint boundary rather than near it.
    Value and gradient come from one forward-mode pass through the diffrax simulation
-   (``jax.jacfwd``; few design variables), compiled once per case structure.
+   (``jax.jacfwd``, a single ``jax.jvp`` for one variable), compiled once per case
+   structure.
    The margins are the simulation's own: min T_V is the exact continuous-time
    minimum with its envelope-theorem derivative, smooth except where the location of
    the minimum jumps from one local minimum to another.
 2. **Polish**: Gauss-Newton projection of the iterate onto the active constraints
    (those with a positive multiplier or a near-zero margin), to a margin of 1e-8 of
    each constraint's scale.
-3. **Verification** by the plain simulation (:func:`optimize.exact_margins`). A design
+3. **Verification**: the simulation's margins at the polished point itself (the
+   compiled evaluator's values, the same simulation as :func:`optimize.exact_margins`
+   without compiling the plain one too). A design
    that fails it is replaced by the point closest to it, on the segment to the best
    feasible iterate, that passes (bisection); with no feasible iterate at all the
    result is reported infeasible: the iterate that violates the fewest constraints
    (then the least), with every violated constraint and its margin. A design
-   reported feasible always passes the plain simulation.
+   reported feasible always passes the simulation (the tests check it with
+   :func:`optimize.exact_margins`).
 
 Robust design (``failure_probability``, :mod:`optimize._robust`) runs the same
 method on :class:`~optimize._robust.RobustProblem` (the smoothed failure probability
@@ -51,8 +55,6 @@ from deployjax import (
     get_parameter,
     reaction_load,
     set_parameters,
-    simulate,
-    status_name,
 )
 from deployjax._simulate import canonical_case
 
@@ -535,7 +537,7 @@ def _result(
     problem: DesignProblem, system: str, z, margins, history, robust=None
 ) -> OptimizedDesign:
     case = problem.designed_case(z)  # what the compiled functions see
-    result = simulate(case, save_series=False)
+    nominal = problem.nominal(z)
     weight = {k: float(v) for k, v in weight_breakdown(case).items()}
     scaled = {
         c: margins[c] / s
@@ -562,10 +564,10 @@ def _result(
         weight=weight,
         objective=weight["total"],
         feasible=not violated,
-        status=status_name(result.status),
+        status=nominal["status"],
         margins=margins,
-        min_tension=float(result.min_tension),
-        deployment_time=float(result.deployment_time),
+        min_tension=nominal["min_tension"],
+        deployment_time=nominal["deployment_time"],
         reaction_load=float(reaction_load(case)),
         active=tuple(c for c in problem.constraints if 0 <= scaled[c] < _ACTIVE),
         violated=violated,

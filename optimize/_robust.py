@@ -184,6 +184,15 @@ class RobustProblem(DesignProblem):
         status = status_name(simulate(self.designed_case(z), save_series=False).status)
         return out[0], margins, jacobian[0], jacobian_margins, status
 
+    def nominal(self, z) -> dict:
+        """The nominal run at z, by the plain jitted simulation."""
+        result = simulate(self.designed_case(z), save_series=False)
+        return {
+            "status": status_name(result.status),
+            "min_tension": float(result.min_tension),
+            "deployment_time": float(result.deployment_time),
+        }
+
     def verify(self, z) -> dict[str, float]:
         probability, _ = self.surrogate(z)
         case = self.designed_case(z)
