@@ -988,8 +988,10 @@ def section_levers(ctx) -> dict:
     repeats = 1 if ctx.quick else 2
     out = {"samples": n}
 
-    # max_steps: the saved-steps buffers are max_steps long; under vmap every while
-    # iteration selects whole buffers, so the cost per step grows with max_steps.
+    # max_steps: a batch saves no step (the minimum of T_V is tracked in the solver
+    # state, deployjax/_tracking.py), so the cost per step should not depend on
+    # max_steps any more; before, every while iteration under vmap selected the
+    # max_steps-long saved-step buffers of every lane.
     dj.monte_carlo(case, 1024, seed=99)
     default = dj.monte_carlo(case, n, seed=1)
     sweep = {}
@@ -1024,7 +1026,7 @@ def section_levers(ctx) -> dict:
     sweep[str(int(case.simulation.max_steps))] = {"throughput_per_s": spread(rates)}
     out["max_steps"] = sweep
 
-    # Chunk size at max_steps 64.
+    # Chunk size (at max_steps 64, as before the tracker, for comparison).
     c64 = with_max_steps(case, 64)
     chunks = {}
     for chunk in (256, 4096):
