@@ -940,21 +940,16 @@ def _worker_processes(samples: int, repeats: int) -> dict:
 
 def run_local_processes(processes: int, samples: int, repeats: int) -> dict:
     """Throughput of ``processes`` pinned processes on this machine, as
-    ``deployjax montecarlo --processes`` runs them (deployjax._distributed)."""
-    from deployjax._distributed import _free_port, cpu_shares
+    ``deployjax montecarlo --processes`` runs them (deployjax._distributed); a
+    single process is pinned to one core."""
+    from deployjax._distributed import local_environments
 
-    port = _free_port()
     argv = [sys.executable, str(Path(__file__).resolve()), "--worker", "processes"]
     argv += ["--worker-samples", str(samples), "--worker-repeats", str(repeats)]
     runs = []
-    for index, share in enumerate(cpu_shares(processes)):
-        env = dict(
-            os.environ,
-            DEPLOYJAX_COORDINATOR=f"127.0.0.1:{port}",
-            DEPLOYJAX_NUM_PROCESSES=str(processes),
-            DEPLOYJAX_PROCESS_ID=str(index),
-            DEPLOYJAX_CPUS=",".join(map(str, share)),
-        )
+    for env in local_environments(processes):
+        if processes == 1:  # one process pinned to one core
+            env["DEPLOYJAX_CPUS"] = env["DEPLOYJAX_CPUS"].split(",")[0]
         runs.append(
             subprocess.Popen(
                 argv,

@@ -101,23 +101,31 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def run_local_processes(argv: list[str], processes: int) -> int:
-    """Run ``python -m deployjax *argv`` as a ``jax.distributed`` job of
-    ``processes`` processes on this machine, each pinned to its share of the CPUs
-    (:func:`cpu_shares`). Process 0 reports on this process's stdout and stderr;
-    the others' output is shown only if they fail. Returns the first non-zero exit
-    status, else 0."""
-    shares = cpu_shares(processes)
+def local_environments(processes: int) -> list[dict[str, str]]:
+    """The environments of a ``jax.distributed`` job of ``processes`` processes on
+    this machine: this one's, with the ``DEPLOYJAX_*`` variables of each process
+    (coordinator on a free local port, each pinned to a :func:`cpu_shares` share)."""
     port = _free_port()
-    logs, runs = [], []
-    for index, share in enumerate(shares):
-        env = dict(
+    return [
+        dict(
             os.environ,
             DEPLOYJAX_COORDINATOR=f"127.0.0.1:{port}",
             DEPLOYJAX_NUM_PROCESSES=str(processes),
             DEPLOYJAX_PROCESS_ID=str(index),
             DEPLOYJAX_CPUS=",".join(map(str, share)),
         )
+        for index, share in enumerate(cpu_shares(processes))
+    ]
+
+
+def run_local_processes(argv: list[str], processes: int) -> int:
+    """Run ``python -m deployjax *argv`` as a ``jax.distributed`` job of
+    ``processes`` processes on this machine, each pinned to its share of the CPUs
+    (:func:`cpu_shares`). Process 0 reports on this process's stdout and stderr;
+    the others' output is shown only if they fail. Returns the first non-zero exit
+    status, else 0."""
+    logs, runs = [], []
+    for index, env in enumerate(local_environments(processes)):
         log = None if index == 0 else tempfile.TemporaryFile(mode="w+")
         logs.append(log)
         runs.append(
