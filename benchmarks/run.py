@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python benchmarks/run.py            # everything (about 22 min on a 2-core CPU)
+    python benchmarks/run.py            # everything (about 11 min on a 2-core CPU)
     python benchmarks/run.py --quick    # small sizes, few repeats (a few minutes)
     python benchmarks/run.py --skip memory --skip end_to_end
 

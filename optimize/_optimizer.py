@@ -221,7 +221,7 @@ def optimize_design(
         callback: called with every :class:`Iteration` (progress bars).
 
     See the module docstring for the method. Compiles once per case structure and
-    set of design variables (about 15 s on a 2-core CPU), then runs about 2-4 ms per
+    set of design variables (about 6-10 s on a 2-core CPU), then runs about 2-4 ms per
     iteration (robust: about 0.2 ms per draw and iteration, after a reverse-mode
     compilation of about 50 s).
     """
