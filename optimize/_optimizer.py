@@ -222,8 +222,8 @@ def optimize_design(
 
     See the module docstring for the method. Compiles once per case structure and
     set of design variables (about 6-10 s on a 2-core CPU), then runs about 2-4 ms per
-    iteration (robust: about 0.2 ms per draw and iteration, after a reverse-mode
-    compilation of about 50 s).
+    iteration (robust: about 0.13 ms per draw and iteration, after a reverse-mode
+    compilation of about 45 s).
     """
     if system is not None:
         case = case.with_system(system)
