@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -120,8 +121,6 @@ def _cmd_montecarlo(args) -> int:
             f"{args.case}: the case has no [[dispersions]] (see the built-in "
             "deployjax/cases/dispersed.toml, the default of this command)"
         )
-    import os
-
     if args.processes != 1 and "DEPLOYJAX_COORDINATOR" not in os.environ:
         from ._distributed import cpu_shares, run_local_processes
 

@@ -322,8 +322,8 @@ def monte_carlo(
         seed: the random seed; sample i depends only on (seed, i).
         system: the system to simulate (default ``case.deployment.system``).
         chunk_size: samples per compiled batch (rounded up to a multiple of the
-            number of devices); memory grows with it (the solver keeps every step of
-            every sample in a chunk).
+            number of devices); memory grows with it (the solver state of every
+            sample in the chunk, a few hundred numbers each).
         devices: the devices to shard each chunk over (default: all local
             devices, ``jax.local_devices()``).
         callback: called with (samples done by this process, samples) after each
