@@ -67,6 +67,18 @@ def _evaluate(z, case, lows, highs, paths, log):
     return out, jacobian, nominal
 
 
+def nominal_summary(status, min_tension, deployment_time) -> dict:
+    """A run's status (a code, or a :class:`deployjax.Status`), min T_V (N) and
+    deployment time (s) as host values: what :meth:`DesignProblem.nominal`
+    returns."""
+    code = getattr(status, "_value", status)
+    return {
+        "status": STATUS_NAMES[int(code)],
+        "min_tension": float(min_tension),
+        "deployment_time": float(deployment_time),
+    }
+
+
 def _forward_jacobian(fn, z):
     """``jax.jacfwd(fn, has_aux=True)(z)``; for one variable a single ``jax.jvp``.
 
@@ -168,9 +180,4 @@ class DesignProblem:
 
     def nominal(self, z) -> dict:
         """The run at z: status (name), min T_V (N) and deployment time (s)."""
-        nominal = self._run(z)[2]
-        return {
-            "status": STATUS_NAMES[int(nominal["status"])],
-            "min_tension": float(nominal["min_tension"]),
-            "deployment_time": float(nominal["deployment_time"]),
-        }
+        return nominal_summary(**self._run(z)[2])

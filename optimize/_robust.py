@@ -25,7 +25,7 @@ from deployjax import (
 from deployjax._simulate import canonical_case
 
 from ._objective import objective
-from ._problem import DesignProblem, _design_values
+from ._problem import DesignProblem, _design_values, nominal_summary
 
 #: The margins of the robust problem, in the order they are reported.
 ROBUST_CONSTRAINTS: tuple[str, ...] = ("failure_probability", "reaction_load")
@@ -187,11 +187,9 @@ class RobustProblem(DesignProblem):
     def nominal(self, z) -> dict:
         """The nominal run at z, by the plain jitted simulation."""
         result = simulate(self.designed_case(z), save_series=False)
-        return {
-            "status": status_name(result.status),
-            "min_tension": float(result.min_tension),
-            "deployment_time": float(result.deployment_time),
-        }
+        return nominal_summary(
+            result.status, result.min_tension, result.deployment_time
+        )
 
     def verify(self, z) -> dict[str, float]:
         probability, _ = self.surrogate(z)
