@@ -95,6 +95,9 @@ from ._simulate import simulate_case as simulate_case
 from ._status import Status as Status
 from ._status import status_name as status_name
 from ._status import status_names as status_names
+from ._store import StoredFunction as StoredFunction
+from ._store import store_statistics as store_statistics
+from ._store import stored_jit as stored_jit
 from ._systems import SYSTEMS as SYSTEMS
 from ._systems import AbstractExtractionSystem as AbstractExtractionSystem
 from ._systems import Drogue as Drogue

@@ -1,15 +1,24 @@
-"""JAX's persistent compilation cache, on by default for the command line.
+"""Where compiled programs are kept between processes.
 
-Compiling the simulation costs seconds on a CPU; the persistent cache keeps compiled
-executables on disk so the next process skips it. The directory is
-``$DEPLOYJAX_CACHE_DIR``, else ``$XDG_CACHE_HOME/deployjax/jax``, else
-``~/.cache/deployjax/jax``. Set ``DEPLOYJAX_NO_CACHE=1`` to turn it off.
+Two stores share one directory: JAX's persistent compilation cache (compiled XLA
+executables: a new process skips compiling) and, in its ``exported/`` folder,
+deployjax's traced programs (:mod:`._store`: a new process skips tracing). The
+directory is ``$DEPLOYJAX_CACHE_DIR``, else ``$XDG_CACHE_HOME/deployjax/jax``, else
+``~/.cache/deployjax/jax``. Set ``DEPLOYJAX_NO_CACHE=1`` to turn both off.
+
+The command line turns the cache on at start. From Python, the first call of a
+stored function (e.g. :func:`deployjax.simulate`) turns it on, unless
+``DEPLOYJAX_NO_CACHE`` is set or JAX's compilation cache is already configured
+(``jax_compilation_cache_dir``: then that one is used for executables).
 """
 
 import os
 from pathlib import Path
 
 import jax
+
+#: Compilations shorter than this (s) are not written to the persistent cache.
+MIN_COMPILE_TIME = 0.2
 
 
 def compilation_cache_dir() -> Path:
@@ -20,10 +29,15 @@ def compilation_cache_dir() -> Path:
     return Path(base) / "deployjax" / "jax"
 
 
+def cache_disabled() -> bool:
+    """Whether ``DEPLOYJAX_NO_CACHE`` turns the caches off."""
+    return os.environ.get("DEPLOYJAX_NO_CACHE", "") not in ("", "0")
+
+
 def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | None:
     """Turn on JAX's persistent compilation cache; returns its directory, or None if
     ``DEPLOYJAX_NO_CACHE`` is set or the directory cannot be created."""
-    if os.environ.get("DEPLOYJAX_NO_CACHE", "") not in ("", "0"):
+    if cache_disabled():
         return None
     directory = Path(path) if path is not None else compilation_cache_dir()
     try:
@@ -31,6 +45,17 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     except OSError:
         return None
     jax.config.update("jax_compilation_cache_dir", str(directory))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return directory
+
+
+def store_directory() -> Path | None:
+    """The folder of traced programs (:mod:`._store`), or None when the caches are
+    off. Turns on the compilation cache first if nothing has configured one (a
+    stored program without a compiled executable would still compile)."""
+    if cache_disabled():
+        return None
+    if not jax.config.jax_compilation_cache_dir and enable_compilation_cache() is None:
+        return None
+    return compilation_cache_dir() / "exported"

@@ -188,17 +188,15 @@ def _cmd_sensitivities(args) -> int:
     from ._sensitivity import (
         SENSITIVITY_OUTPUTS,
         normalized_sensitivities,
-        result_values,
-        sensitivities,
+        result_jacobian,
     )
-    from ._simulate import canonical_case
 
-    derivatives = sensitivities(case)
+    outputs, jacobian, _ = result_jacobian(case)
+    derivatives = {name: jacobian[name] for name in SENSITIVITY_OUTPUTS}
     if args.json:
         print(json.dumps(derivatives, allow_nan=False))
         return 0
-    outputs = result_values(canonical_case(case))
-    values = {name: float(outputs[name]) for name in SENSITIVITY_OUTPUTS}
+    values = {name: outputs[name] for name in SENSITIVITY_OUTPUTS}
     normalized = normalized_sensitivities(case, derivatives, values)
     print(f"case: {case.name}   system: {case.deployment.system}")
     print("values: " + ", ".join(f"{k} = {v:.6g}" for k, v in values.items()))

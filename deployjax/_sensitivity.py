@@ -1,11 +1,13 @@
 """Derivatives of a deployment's results with respect to every case parameter."""
 
-import equinox as eqx
 import jax
+import jax.numpy as jnp
+import numpy as np
 
 from ._case import Case
-from ._paths import gradient_by_path
-from ._simulate import canonical_case, simulate_case
+from ._paths import get_parameter, parameter_paths, set_parameters
+from ._simulate import FORWARD_MODE, canonical_case, simulate_case
+from ._store import StoredFunction
 
 #: Parameters whose derivatives are not reported: requirements, solver settings, the
 #: weight model and the optimizer's settings, which the simulation does not read.
@@ -27,42 +29,71 @@ DIFFERENTIABLE_OUTPUTS: tuple[str, ...] = (
 )
 
 
-def _outputs(case: Case):
-    result = simulate_case(case, save_series=False)
-    return {name: getattr(result, name) for name in DIFFERENTIABLE_OUTPUTS}
+def reported_paths(case: Case) -> tuple[str, ...]:
+    """The parameters whose derivatives :func:`sensitivities` reports: every numeric
+    parameter the simulation of ``case`` reads (its active system's table, not the
+    other systems', ``[constraints]`` nor the solver's tolerances)."""
+    return tuple(p for p in parameter_paths(case) if not p.startswith(_NOT_REPORTED))
 
 
-@eqx.filter_jit
-def result_values(case: Case) -> dict:
-    """The scalar results of :data:`DIFFERENTIABLE_OUTPUTS` (jitted)."""
-    return _outputs(case)
+def _jacobian(case: Case, paths: tuple[str, ...]):
+    def outputs(values):
+        designed = set_parameters(case, dict(zip(paths, values, strict=True)))
+        result = simulate_case(designed, save_series=False, adjoint=FORWARD_MODE)
+        out = jnp.stack([getattr(result, name) for name in DIFFERENTIABLE_OUTPUTS])
+        return out, (out, result.status._value)
+
+    values = jnp.stack([get_parameter(case, p) for p in paths])
+    jacobian, (out, status) = jax.jacfwd(outputs, has_aux=True)(values)
+    return out, jacobian, status
 
 
-@eqx.filter_jit
-def result_jacobian(case: Case) -> dict:
-    """``{output: d output / d case}`` for :data:`DIFFERENTIABLE_OUTPUTS`, each a
-    Case-shaped pytree of derivatives, by one reverse-mode pass per output (jitted:
-    compiled once per case structure)."""
-    return jax.jacrev(_outputs)(case)
+#: Forward mode (one JVP per parameter, batched): for ~30 parameters and one
+#: simulation it traces and compiles several times faster than reverse mode through
+#: diffrax's checkpointed loop, and runs at about the same speed.
+_stored_jacobian = StoredFunction(_jacobian, name="deployjax.result_jacobian")
+
+
+def result_jacobian(
+    case: Case, paths: tuple[str, ...] | None = None
+) -> tuple[dict[str, float], dict[str, dict[str, float]], int]:
+    """The results of :data:`DIFFERENTIABLE_OUTPUTS` and their derivatives.
+
+    Args:
+        case: the case.
+        paths: the parameters to differentiate with respect to (default
+            :func:`reported_paths`).
+
+    Returns:
+        ``(values, jacobian, status)``: ``{output: value}``, ``{output: {path:
+        d output / d parameter}}`` and the run's status code, by forward-mode
+        differentiation through the simulation (compiled once per case structure
+        and set of paths, and kept across processes, :mod:`._store`).
+    """
+    if paths is None:
+        paths = reported_paths(case)
+    paths = tuple(paths)
+    out, jacobian, status = jax.device_get(
+        _stored_jacobian(canonical_case(case), paths)
+    )
+    values = {name: float(out[i]) for i, name in enumerate(DIFFERENTIABLE_OUTPUTS)}
+    by_path = {
+        name: {p: float(jacobian[i, j]) for j, p in enumerate(paths)}
+        for i, name in enumerate(DIFFERENTIABLE_OUTPUTS)
+    }
+    return values, by_path, int(np.asarray(status))
 
 
 def sensitivities(case: Case) -> dict[str, dict[str, float]]:
     """d(output)/d(parameter) for ``deployment_time``, ``rate_at_end`` and
-    ``min_tension``, by reverse-mode differentiation through the simulation.
+    ``min_tension``, by forward-mode differentiation through the simulation.
 
     Returns ``{output: {parameter path: derivative}}`` over every numeric parameter of
     the case that the simulation reads (the active system's table, not the other
     systems' nor ``[constraints]``). Units: output unit per parameter unit.
     """
-    jacobian = result_jacobian(canonical_case(case))
-    return {
-        name: {
-            path: value
-            for path, value in gradient_by_path(jacobian[name], case).items()
-            if not path.startswith(_NOT_REPORTED)
-        }
-        for name in SENSITIVITY_OUTPUTS
-    }
+    _, jacobian, _ = result_jacobian(case)
+    return {name: jacobian[name] for name in SENSITIVITY_OUTPUTS}
 
 
 def normalized_sensitivities(
@@ -70,8 +101,6 @@ def normalized_sensitivities(
 ) -> dict[str, dict[str, float]]:
     """(p / f) df/dp: the relative change of an output per relative change of a
     parameter (dimensionless). Zero where the output or the parameter is zero."""
-    from ._paths import get_parameter
-
     normalized: dict[str, dict[str, float]] = {}
     for name, by_path in derivatives.items():
         f = values[name]

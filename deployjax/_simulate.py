@@ -13,6 +13,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import lineax as lx
 import numpy as np
 import optimistix as optx
 
@@ -26,6 +27,7 @@ from ._dynamics import (
     vector_field,
 )
 from ._status import Status
+from ._store import StoredFunction
 from ._systems import Rocket
 from ._tracking import TensionMinimum, close, tracking_solver
 from ._types import Array, Float, FloatScalar, IntScalar
@@ -303,21 +305,21 @@ def simulate_case(
     # A pack at rest that the forces cannot start moving has stalled at t = 0.
     stalled0 = (state0[1] <= 0) & (forces0.deployment_acceleration <= 0)
 
-    def boundary(t, y, args, **kwargs):
+    def first_event(t, y, args, **kwargs):
+        # Falls through zero at the first of the section's end (x = end) and a
+        # stall (rate = 0): both are positive inside a segment. One real condition
+        # makes the root finder's Newton step a scalar division (no LAPACK call).
         segment = args[1]
-        return segment.end - y[0]
-
-    def stall(t, y, args, **kwargs):
-        return y[1]
+        return jnp.minimum(segment.end - y[0], y[1])
 
     def save(t, y, args):
         tension, tension_rate = tension_and_rate(t, y, *args)
         return y, tension, tension_rate, vector_field(t, y, args)
 
     event = diffrax.Event(
-        cond_fn=(boundary, stall),
-        root_finder=optx.Newton(rtol=1e-12, atol=1e-12),
-        direction=(False, False),
+        cond_fn=first_event,
+        root_finder=optx.Newton(rtol=1e-12, atol=1e-12, linear_solver=lx.Diagonal()),
+        direction=False,
     )
     # The minimum of T_V is tracked inside the solver (TrackingSolver). The points
     # of every step are saved only when a series or samples are asked for: under
@@ -363,7 +365,10 @@ def simulate_case(
         ok = (solution.result == diffrax.RESULTS.successful) | (
             solution.result == diffrax.RESULTS.event_occurred
         )
-        hit_boundary, hit_stall = solution.event_mask
+        # Which of the two the event was: the one that is zero at the event time.
+        segment_end_distance = segment.end - final_state[0]
+        hit_boundary = solution.event_mask & (segment_end_distance <= final_state[1])
+        hit_stall = solution.event_mask & ~hit_boundary
         failed = active & ~ok
         proceed = active & ok
         at_boundary = proceed & hit_boundary
@@ -476,7 +481,8 @@ def simulate_case(
     )
 
 
-_simulate_jit = eqx.filter_jit(simulate_case)
+#: Jitted, with the traced program kept on disk per case structure (:mod:`._store`).
+_simulate_jit = StoredFunction(simulate_case, name="deployjax.simulate")
 
 
 def canonical_case(case: Case) -> Case:

@@ -14,21 +14,16 @@ import dataclasses
 import itertools
 import math
 
-import equinox as eqx
-import jax
 import numpy as np
 
 from deployjax import (
     Case,
     get_parameter,
-    gradient_by_path,
-    reaction_load,
     set_parameter,
 )
-from deployjax._sensitivity import result_jacobian
 from deployjax._simulate import canonical_case
 
-from ._constraints import CONSTRAINTS, exact_margins
+from ._constraints import CONSTRAINTS, margin_jacobian
 from ._variables import SYSTEM_VARIABLES, design_variables
 
 #: Each system's main design variable and the bounds searched by default (the first
@@ -88,51 +83,27 @@ class MinimumDesign:
         }
 
 
-def _margin_gradient(case: Case, binding: str) -> dict[str, float]:
-    """d margin / d parameter of one constraint, by path.
-
-    Built from the simulation's own Jacobian (:func:`deployjax.result_jacobian`,
-    compiled once per case structure and shared with ``deployjax sensitivities``)
-    plus the derivatives of the margins' explicit terms.
-    """
-    if binding == "reaction_load":
-        gradient = _reaction_load_gradient(case)
-        by_path = {p: -v for p, v in gradient_by_path(gradient, case).items()}
-        by_path["constraints.max_reaction_load"] = 1.0
-        return by_path
-    jacobian = result_jacobian(case)
-    if binding == "min_tension":
-        by_path = gradient_by_path(jacobian["min_tension"], case)
-        by_path["constraints.min_tension"] = -1.0
-    elif binding == "deployment_time":
-        by_path = {
-            p: -v
-            for p, v in gradient_by_path(jacobian["deployment_time"], case).items()
-        }
-        by_path["constraints.max_deployment_time"] = 1.0
-    else:  # full_stretch: the rate at full stretch, zero at the threshold
-        by_path = gradient_by_path(jacobian["rate_at_end"], case)
-    return by_path
-
-
-@eqx.filter_jit
-def _reaction_load_gradient(case: Case):
-    return jax.grad(reaction_load)(case)
-
-
 class _Evaluator:
-    """Margins of the case with the variable set to a value (memoised)."""
+    """Margins of the case with the variable set to a value, and their derivatives
+    (memoised): every evaluation is one call of the compiled margin Jacobian
+    (:func:`optimize._constraints.margin_jacobian`), so that a minimum design
+    compiles one function, not a plain simulation too."""
 
     def __init__(self, case: Case, variable: str):
         self.case = canonical_case(case)
         self.variable = variable
-        self.cache: dict[float, dict[str, float]] = {}
+        self.cache: dict[float, tuple[dict[str, float], dict]] = {}
+
+    def jacobian(self, value: float) -> dict[str, dict[str, float]]:
+        """d margin / d parameter at ``value``, by margin and path."""
+        self(value)
+        return self.cache[value][1]
 
     def __call__(self, value: float) -> dict[str, float]:
         if value not in self.cache:
             case = canonical_case(set_parameter(self.case, self.variable, value))
-            self.cache[value] = exact_margins(case)
-        return self.cache[value]
+            self.cache[value] = margin_jacobian(case)
+        return self.cache[value][0]
 
 
 def _root(evaluate: _Evaluator, name: str, low: float, high: float, xtol: float):
@@ -181,7 +152,8 @@ def minimum_design(
         bounds: (low, high) searched; default from :data:`DESIGN_VARIABLES`.
         grid: geometric grid points that bracket the answer before root finding.
         xtol: relative tolerance on the value.
-        sensitivities: also compute d value / d parameter (one reverse-mode pass).
+        sensitivities: also compute d value / d parameter (one forward-mode
+            Jacobian of the margins).
 
     The grid is scanned for the first point that meets the constraints; between it
     and the grid point before, each constraint that changes from violated to met is
@@ -251,8 +223,7 @@ def minimum_design(
     violated = tuple(c for c in CONSTRAINTS if margins[c] < 0 and c not in chosen)
     derivatives: dict[str, float] = {}
     if sensitivities and binding != "lower_bound":
-        at_value = canonical_case(set_parameter(evaluate.case, variable, value))
-        by_path = _margin_gradient(at_value, binding)
+        by_path = evaluate.jacobian(value)[binding]
         slope = by_path[variable]
         derivatives = {
             path: -d / slope for path, d in by_path.items() if path != variable

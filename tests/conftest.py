@@ -1,4 +1,7 @@
 import copy
+import os
+import shutil
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -6,6 +9,19 @@ import jax
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+# One compilation cache and program store for the whole run: every xdist worker and
+# every command-line subprocess inherits it, so a program one test compiles is loaded
+# by the others (as on a user's machine after the first command). The process that
+# creates it (the xdist controller, or the only process) removes it at the end.
+_OWN_CACHE = "DEPLOYJAX_CACHE_DIR" not in os.environ
+if _OWN_CACHE:
+    os.environ["DEPLOYJAX_CACHE_DIR"] = tempfile.mkdtemp(prefix="deployjax-tests-")
+
+
+def pytest_unconfigure(config):
+    if _OWN_CACHE:
+        shutil.rmtree(os.environ["DEPLOYJAX_CACHE_DIR"], ignore_errors=True)
 
 DEFAULT_CASE = (
     Path(__file__).resolve().parents[1] / "deployjax" / "cases" / "default.toml"

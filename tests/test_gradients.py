@@ -7,13 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from deployjax import case_from_dict, get_parameter, set_parameter
-from deployjax._sensitivity import (
-    DIFFERENTIABLE_OUTPUTS,
-    _outputs,
-    result_jacobian,
-    result_values,
-)
+from deployjax import case_from_dict, get_parameter, set_parameter, simulate
+from deployjax._sensitivity import DIFFERENTIABLE_OUTPUTS, result_jacobian
 from deployjax._simulate import canonical_case, simulate_case
 
 OUTPUTS = DIFFERENTIABLE_OUTPUTS
@@ -44,8 +39,19 @@ PARAMETERS = {
 }
 
 
-_values = result_values
-_jacobian = result_jacobian
+def _values(case):
+    result = simulate(case, save_series=False)
+    return {name: float(getattr(result, name)) for name in OUTPUTS}
+
+
+def _outputs(case):
+    result = simulate_case(case, save_series=False)
+    return {name: getattr(result, name) for name in OUTPUTS}
+
+
+def _jacobian(case):
+    """The forward-mode Jacobian deployjax reports, by output and path."""
+    return result_jacobian(case)[1]
 
 
 def _tight(default_dict, system):
@@ -79,7 +85,7 @@ def test_gradient_matches_central_difference(cases, system, path):
     plus = _values(canonical_case(set_parameter(case, path, value + step)))
     minus = _values(canonical_case(set_parameter(case, path, value - step)))
     for name in OUTPUTS:
-        ad = float(get_parameter(jacobian[name], path))
+        ad = jacobian[name][path]
         fd = (float(plus[name]) - float(minus[name])) / (2 * step)
         scale = max(abs(fd), 1e-6 * abs(float(values[name])) / abs(value), 1e-9)
         assert np.isfinite(ad)
@@ -109,7 +115,7 @@ def test_gradients_finite_under_vmap_with_stall_and_time_limit(cases):
         for name in OUTPUTS:
             np.testing.assert_allclose(
                 jac[name].drogue.drag_area[i],
-                single[name].drogue.drag_area,
+                single[name]["drogue.drag_area"],
                 rtol=1e-10,
                 atol=1e-12,
             )
@@ -129,5 +135,5 @@ def test_stall_time_gradient(cases):
     )
     for name in ("deployment_time", "deployed_length"):
         fd = (float(plus[name]) - float(minus[name])) / (2 * step)
-        ad = float(jac[name].mortar.ejection_velocity)
+        ad = jac[name]["mortar.ejection_velocity"]
         assert abs(ad - fd) <= 1e-4 * abs(fd), (name, ad, fd)

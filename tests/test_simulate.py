@@ -14,7 +14,7 @@ import deployjax
 from deployjax._casefile import case_from_dict
 from deployjax._dynamics import segment_at, tension_profile, unfurled_mass_to
 from deployjax._paths import get_parameter, set_parameter
-from deployjax._sensitivity import result_jacobian, result_values
+from deployjax._sensitivity import result_jacobian
 from deployjax._simulate import canonical_case, simulate, simulate_case
 from deployjax._status import Status, status_name
 
@@ -297,12 +297,18 @@ def test_changing_a_value_does_not_recompile(default_dict):
 
     case = case_from_dict(default_dict)
     simulate(case)
-    before = _simulate_jit._cached._cache_size()
+
+    def compiled():
+        # Executables of the stored function, and of its plain jit (used when the
+        # store is off): neither may grow when only values change.
+        return len(_simulate_jit._programs), _simulate_jit.plain._cached._cache_size()
+
+    before = compiled()
     simulate(eqx.tree_at(lambda c: c.vehicle.mass, case, jnp.asarray(900.0)))
     simulate(
         eqx.tree_at(lambda c: c.parachute.sections[0].length, case, jnp.asarray(25.0))
     )
-    assert _simulate_jit._cached._cache_size() == before
+    assert compiled() == before
 
 
 def test_interior_minimum_of_tension(default_dict):
@@ -328,11 +334,11 @@ def test_interior_minimum_of_tension(default_dict):
         unsaved.min_tension_time, ref["min_tension_time"], rtol=1e-3
     )
     # Its derivative is the envelope-theorem one: check against finite differences.
-    jacobian = result_jacobian(case)["min_tension"]
+    jacobian = result_jacobian(case)[1]["min_tension"]
     for path in ("drogue.drag_area", "parachute.sections[1].friction", "vehicle.mass"):
         p = float(get_parameter(case, path))
         step = 1e-5 * p
-        plus = result_values(canonical_case(set_parameter(case, path, p + step)))
-        minus = result_values(canonical_case(set_parameter(case, path, p - step)))
-        fd = (float(plus["min_tension"]) - float(minus["min_tension"])) / (2 * step)
-        assert abs(float(get_parameter(jacobian, path)) - fd) <= 1e-4 * abs(fd)
+        plus = simulate(set_parameter(case, path, p + step), save_series=False)
+        minus = simulate(set_parameter(case, path, p - step), save_series=False)
+        fd = (float(plus.min_tension) - float(minus.min_tension)) / (2 * step)
+        assert abs(jacobian[path] - fd) <= 1e-4 * abs(fd)

@@ -1,0 +1,310 @@
+"""Compiled functions that a later process reuses without tracing them again.
+
+JAX's persistent compilation cache lets a new process skip XLA's compilation, but
+never the tracing: turning ``simulate_case`` into a program costs seconds per
+function (nearly all of it inside ``diffrax.diffeqsolve``), in every process. A
+:class:`StoredFunction` is a filtered jit (array leaves of its arguments are traced,
+everything else is static, as for ``equinox.filter_jit``) that also keeps the
+compiled executable on disk, one file per input *structure*
+(``jax.experimental.serialize_executable``). A later process with the same structure
+loads the executable instead of tracing, lowering and compiling: the simulation's
+first answer takes a fraction of a second instead of seconds.
+
+The store is the folder ``exported/`` of the compilation cache directory
+(:mod:`._cache`). A file's name is a hash of everything the executable depends on:
+the function, the static parts and the shapes and dtypes of its arguments, the
+source of deployjax and of the function's own package, the versions of the JAX
+stack, the platform, the device and (on a CPU) the processor's model and
+instruction-set flags, and the float64 setting. A change to any of them makes a new
+file, so a stale executable is never used. Results are those of the function traced
+in this process, bit for bit (the tests check it).
+
+The store is skipped (the function is traced as by ``equinox.filter_jit``) when
+``DEPLOYJAX_NO_CACHE`` is set, inside another transformation (tracer arguments),
+for arguments on several devices or under several processes, and for a program with
+a host callback or a LAPACK call (neither survives serialization). Reading or
+writing the store never fails a call: a file that cannot be read is traced again, one
+that cannot be written is not kept.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import os
+import pickle
+import re
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import equinox as eqx
+import jax
+
+from . import _cache
+
+__all__ = ["StoredFunction", "store_statistics", "stored_jit"]
+
+#: Version of the file layout (part of every key).
+_FORMAT = 2
+#: The JAX stack whose versions are part of every key.
+_STACK = ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax", "optax")
+#: A static part whose text holds a memory address differs in every process.
+_ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
+#: Custom calls that do not survive serialization: host callbacks refer to Python
+#: objects of this process, and LAPACK's kernels are bound at run time.
+_UNSTORABLE = re.compile(r"custom_call @\w*(callback|lapack)")
+
+_statistics = {"loaded": 0, "stored": 0, "traced": 0}
+_lock = threading.Lock()
+
+
+def store_statistics() -> dict[str, int]:
+    """How this process's stored functions got their executables so far:
+    ``loaded`` from the store, ``stored`` (traced, compiled and written), ``traced``
+    without the store (it was off, or the call or the program could not use it)."""
+    return dict(_statistics)
+
+
+def _count(what: str) -> None:
+    with _lock:
+        _statistics[what] += 1
+
+
+class _Slot:
+    """Where the i-th array output goes in a stored output skeleton."""
+
+    def __init__(self, index: int):
+        self.index = index
+
+
+def _is_slot(x) -> bool:
+    return isinstance(x, _Slot)
+
+
+@functools.cache
+def _package_digest(package: str) -> str:
+    """sha256 of the source files of ``package`` (names and contents)."""
+    spec = importlib.util.find_spec(package)
+    digest = hashlib.sha256(package.encode())
+    for location in (spec.submodule_search_locations or []) if spec else []:
+        for path in sorted(Path(location).rglob("*.py")):
+            digest.update(str(path.relative_to(location)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _processor() -> str:
+    """The CPU's model and instruction-set flags (Linux), which compiled CPU code
+    depends on; empty where unknown."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        import platform
+
+        return platform.processor()
+    fields = {}
+    for line in text.splitlines():
+        name, _, value = line.partition(":")
+        fields.setdefault(name.strip(), value.strip())
+    return f"{fields.get('model name', '')}|{fields.get('flags', '')}"
+
+
+@functools.cache
+def _environment_text() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    versions = []
+    for name in _STACK:
+        try:
+            versions.append(f"{name}={version(name)}")
+        except PackageNotFoundError:
+            versions.append(f"{name}=-")
+    device = jax.local_devices()[0]
+    return ";".join(
+        [
+            f"format={_FORMAT}",
+            *versions,
+            f"device={device.platform}:{device.device_kind}",
+            f"client={device.client.platform_version}",
+            f"processor={_processor() if device.platform == 'cpu' else ''}",
+            f"x64={jax.config.jax_enable_x64}",
+        ]
+    )
+
+
+def _abstract(leaf) -> tuple:
+    return (tuple(leaf.shape), str(leaf.dtype), bool(getattr(leaf, "weak_type", False)))
+
+
+def _single_device(leaf) -> bool:
+    if isinstance(leaf, jax.core.Tracer):
+        return False
+    sharding = getattr(leaf, "sharding", None)
+    return sharding is None or len(sharding.device_set) == 1
+
+
+def _without_host_callbacks(fn: Callable) -> Callable:
+    """``fn`` traced with equinox's runtime checks in their ``"nan"`` mode.
+
+    equinox's checks (``eqx.error_if``) lower to a host callback that raises, and
+    lineax checks every *tangent* linear solve that way whatever its caller asks
+    (optimistix's implicit derivative of an event time is one): an executable with
+    a host callback can be neither stored nor kept by the persistent cache. In the
+    ``"nan"`` mode (equinox's ``EQX_ON_ERROR=nan``) a failed check gives NaN
+    instead: a derivative that does not exist (a singular event Jacobian) is then
+    NaN, and the callers report it as such. The primal simulation has no such
+    check (diffrax runs with ``throw=False`` and reports failures as a status).
+    The mode is read when a check is traced, so it is set for the trace only.
+    """
+    import equinox._errors as errors  # the module global the checks read
+
+    @functools.wraps(fn)
+    def traced(*args, **kwargs):
+        with _lock:
+            saved, errors.EQX_ON_ERROR = errors.EQX_ON_ERROR, "nan"
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            with _lock:
+                errors.EQX_ON_ERROR = saved
+
+    return traced
+
+
+class _Program:
+    """A compiled executable over flat array inputs, and the skeleton of its
+    outputs (non-array parts, with :class:`_Slot` where the arrays go)."""
+
+    def __init__(self, compiled, skeleton: Any):
+        self.compiled = compiled
+        self.skeleton = skeleton
+
+    def __call__(self, leaves):
+        outputs = self.compiled(list(leaves))
+        return jax.tree.map(
+            lambda x: outputs[x.index] if _is_slot(x) else x,
+            self.skeleton,
+            is_leaf=_is_slot,
+        )
+
+
+class StoredFunction:
+    """A filtered jit of ``fn`` whose compiled executable is kept on disk per input
+    structure (module docstring). Call it as ``fn``; ``plain`` is the
+    ``equinox.filter_jit`` it falls back to."""
+
+    def __init__(self, fn: Callable, name: str | None = None):
+        self.fn = fn
+        self.name = name or f"{fn.__module__}.{fn.__qualname__}"
+        self._traceable = _without_host_callbacks(fn)
+        self.plain = eqx.filter_jit(self._traceable)
+        self._programs: dict[str, _Program | None] = {}
+        functools.update_wrapper(self, fn)
+
+    def __call__(self, *args, **kwargs):
+        directory = _cache.store_directory()
+        if directory is None or jax.process_count() > 1:
+            return self._traced(args, kwargs)
+        dynamic, static = eqx.partition((args, kwargs), eqx.is_array)
+        leaves, treedef = jax.tree_util.tree_flatten(dynamic)
+        if not all(_single_device(leaf) for leaf in leaves):
+            return self._traced(args, kwargs)
+        static_leaves, static_def = jax.tree_util.tree_flatten(static)
+        text = "\n".join(
+            [
+                self.name,
+                _environment_text(),
+                _package_digest("deployjax"),
+                _package_digest(self.fn.__module__.split(".")[0]),
+                str(treedef),
+                str(static_def),
+                repr(static_leaves),
+                repr([_abstract(leaf) for leaf in leaves]),
+            ]
+        )
+        if _ADDRESS.search(text):
+            return self._traced(args, kwargs)
+        key = hashlib.sha256(text.encode()).hexdigest()[:40]
+        if key not in self._programs:
+            self._programs[key] = self._load(directory, key) or self._compile(
+                directory, key, treedef, static, leaves
+            )
+        program = self._programs[key]
+        if program is None:  # not storable: the plain jit keeps it in memory
+            return self._traced(args, kwargs)
+        return program(leaves)
+
+    def _traced(self, args, kwargs):
+        _count("traced")
+        return self.plain(*args, **kwargs)
+
+    def _load(self, directory: Path, key: str) -> _Program | None:
+        from jax.experimental.serialize_executable import deserialize_and_load
+
+        try:
+            with open(directory / f"{key}.jaxexe", "rb") as file:
+                serialized, in_tree, out_tree, skeleton = pickle.load(file)
+            compiled = deserialize_and_load(
+                serialized, in_tree, out_tree, execution_devices=jax.local_devices()[:1]
+            )
+        except Exception:  # absent, unreadable or stale: trace again (and rewrite)
+            return None
+        _count("loaded")
+        return _Program(compiled, skeleton)
+
+    def _compile(self, directory: Path, key: str, treedef, static, leaves):
+        """Trace, compile and store the program; None if it cannot be stored."""
+        from jax.experimental.serialize_executable import serialize
+
+        structure: dict[str, Any] = {}
+
+        def flat(dynamic_leaves):
+            args, kwargs = eqx.combine(
+                jax.tree_util.tree_unflatten(treedef, dynamic_leaves), static
+            )
+            out = self._traceable(*args, **kwargs)
+            arrays, rest = eqx.partition(out, eqx.is_array)
+            out_leaves, out_def = jax.tree_util.tree_flatten(arrays)
+            slots = [_Slot(i) for i in range(len(out_leaves))]
+            structure["skeleton"] = eqx.combine(
+                jax.tree_util.tree_unflatten(out_def, slots), rest, is_leaf=_is_slot
+            )
+            return out_leaves
+
+        specs = [
+            jax.ShapeDtypeStruct(shape, dtype, weak_type=weak)
+            for shape, dtype, weak in map(_abstract, leaves)
+        ]
+        try:
+            lowered = jax.jit(flat).trace(specs).lower()
+            if _UNSTORABLE.search(lowered.as_text()):
+                return None
+            compiled = lowered.compile()
+            payload = pickle.dumps((*serialize(compiled), structure["skeleton"]))
+        except Exception:  # the plain jit traces it again and reports any error
+            return None
+        _write(directory / f"{key}.jaxexe", payload)
+        _count("stored")
+        return _Program(compiled, structure["skeleton"])
+
+
+def _write(path: Path, payload: bytes) -> None:
+    """Write ``payload`` atomically (a reader never sees half a file); failures are
+    ignored (the next process traces the program again)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        temporary.write_bytes(payload)
+        os.replace(temporary, path)
+    except OSError:
+        pass
+
+
+def stored_jit(fn: Callable | None = None, *, name: str | None = None):
+    """Decorator: :class:`StoredFunction` of ``fn``."""
+    if fn is None:
+        return functools.partial(stored_jit, name=name)
+    return StoredFunction(fn, name)
