@@ -176,9 +176,12 @@ def _cmd_montecarlo(args) -> int:
     )
     for name, q in out["quantiles"].items():
         print(f"  {name:<16}" + "".join(f"{v:>12.5g}" for v in q.values()))
+    rate = out["simulation_rate"]
     print(
-        f"throughput: {out['throughput']:.4g} samples/s ({result.elapsed:.1f} s, "
-        f"first chunk with compilation {result.compile_time:.1f} s)"
+        f"simulation rate: {'-' if rate is None else f'{rate:.4g}'} samples/s "
+        "(compilation excluded); "
+        f"wall time {result.wall_time:.1f} s, of which compiling or loading the "
+        f"simulation {result.compile_time:.1f} s"
     )
     return 0
 

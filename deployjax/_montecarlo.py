@@ -26,6 +26,7 @@ from ._case import Case
 from ._paths import get_parameter, set_parameters
 from ._simulate import canonical_case, simulate_case
 from ._status import STATUS_NAMES, Status
+from ._store import stored_jit
 
 __all__ = [
     "FAILURE_MODES",
@@ -94,8 +95,11 @@ def _draw_batch(indices, key, case, dispersions, lows, highs):
     return jax.vmap(lambda i: _draw(i, key, case, dispersions, lows, highs))(indices)
 
 
-@eqx.filter_jit
-def _run_chunk(indices, key, case, dispersions, lows, highs):
+@stored_jit(name="deployjax.monte_carlo_chunk")
+def _run_chunk(indices, key_data, case, dispersions, lows, highs):
+    """One chunk's draws and results; ``key_data`` is the raw data of the run's
+    random key (``jax.random.key_data``: a stored executable takes plain arrays)."""
+    key = jax.random.wrap_key_data(key_data)
     paths = [d.parameter for d in dispersions]
 
     def one(index):
@@ -149,8 +153,13 @@ class MonteCarloResult:
         status: (samples,) status codes (:data:`deployjax.Status` values).
         deployment_time, min_tension, rate_at_end: (samples,) results (s, N, m/s).
         min_tension_required, max_deployment_time: the case's requirements.
-        elapsed: wall time of the run (s), compilation included.
-        compile_time: wall time of the first chunk (s), compilation included.
+        wall_time: wall time of the whole run (s), getting the compiled
+            simulation ready included.
+        compile_time: the part of ``wall_time`` spent getting the compiled
+            simulation ready (s): tracing and compiling it, or loading it from the
+            store of compiled programs (:func:`deployjax.stored_jit`). Where the
+            store is not used (several devices or processes), the first chunk's
+            time, whose simulation it includes.
     """
 
     seed: int
@@ -163,8 +172,19 @@ class MonteCarloResult:
     rate_at_end: np.ndarray
     min_tension_required: float
     max_deployment_time: float
-    elapsed: float
+    wall_time: float
     compile_time: float
+    #: Samples simulated after ``compile_time`` (all of them, unless the first
+    #: chunk carried the compilation).
+    _timed_samples: int = dataclasses.field(default=-1, repr=False)
+
+    @property
+    def simulation_rate(self) -> float:
+        """Samples simulated per second of simulation, compilation excluded
+        (samples/s, this process's chunks and the gather included)."""
+        timed = self.samples if self._timed_samples < 0 else self._timed_samples
+        seconds = self.wall_time - self.compile_time
+        return timed / seconds if timed > 0 and seconds > 0 else math.nan
 
     @property
     def samples(self) -> int:
@@ -250,8 +270,8 @@ class MonteCarloResult:
             "failure_probability": self.failure_probability(),
             "quantiles": self.quantiles(),
             "worst": self.worst(),
-            "throughput": self.samples / self.elapsed,
-            "elapsed": self.elapsed,
+            "simulation_rate": _finite_or_none(self.simulation_rate),
+            "wall_time": self.wall_time,
             "compile_time": self.compile_time,
         }
 
@@ -274,6 +294,10 @@ class MonteCarloResult:
                         repr(float(self.rate_at_end[i])),
                     ]
                 )
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None
 
 
 def _gather(outputs, samples: int, chunk: int, processes: int) -> list[np.ndarray]:
@@ -349,28 +373,36 @@ def monte_carlo(
     mesh = Mesh(np.array(devices), ("samples",))
     sharding = NamedSharding(mesh, PartitionSpec("samples"))
     lows, highs = _physical_bounds(case)
-    key = jax.random.key(seed)
+    key = jax.random.key_data(jax.random.key(seed))
     base = canonical_case(case.without_study_settings())
     # Several processes (jax.distributed): process p runs chunks p, p + P, ...
     processes, process = jax.process_count(), jax.process_index()
     chunks = range(process, -(-samples // chunk), processes)
-    outputs = []
-    start = time.perf_counter()
-    compile_time = 0.0
-    done = 0
-    for k in chunks:
+
+    def chunk_indices(k):
         first = k * chunk
         indices = np.minimum(np.arange(first, first + chunk), samples - 1)  # padded
-        indices = jax.device_put(jnp.asarray(indices), sharding)
-        outputs.append(_run_samples(indices, key, base, case.dispersions, lows, highs))
-        if not compile_time:
+        return jax.device_put(jnp.asarray(indices), sharding)
+
+    arguments = (key, base, case.dispersions, lows, highs)
+    start = time.perf_counter()
+    # Get the compiled chunk ready first, so that its time is not counted as
+    # simulation (the store's executable, or compiled now).
+    prepared = _run_chunk.precompile(chunk_indices(0), *arguments, wait=True)
+    compile_time = time.perf_counter() - start if prepared else 0.0
+    timed_samples = -1
+    outputs = []
+    done = 0
+    for k in chunks:
+        outputs.append(_run_samples(chunk_indices(k), *arguments))
+        done += min(chunk, samples - k * chunk)
+        if not prepared and timed_samples < 0:  # the first chunk compiled
             compile_time = time.perf_counter() - start
-        done += min(chunk, samples - first)
+            timed_samples = max(samples - min(chunk, samples) * processes, 0)
         if callback is not None:
             callback(done, samples)
     if not outputs:  # more processes than chunks: chunk 0 gives the shapes only
-        indices = jax.device_put(jnp.zeros(chunk, int), sharding)
-        outputs.append(_run_samples(indices, key, base, case.dispersions, lows, highs))
+        outputs.append(_run_samples(chunk_indices(0), *arguments))
     fields = _gather(outputs, samples, chunk, processes)
     elapsed = time.perf_counter() - start
     values, status, deployment_time, min_tension, rate_at_end = fields
@@ -385,8 +417,9 @@ def monte_carlo(
         rate_at_end=rate_at_end,
         min_tension_required=float(case.constraints.min_tension),
         max_deployment_time=float(case.constraints.max_deployment_time),
-        elapsed=elapsed,
+        wall_time=elapsed,
         compile_time=compile_time,
+        _timed_samples=timed_samples,
     )
 
 

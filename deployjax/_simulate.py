@@ -13,10 +13,9 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 import numpy as np
-import optimistix as optx
 
+from ._bisection import EventBisection
 from ._case import Case
 from ._dynamics import (
     AbstractDynamics,
@@ -307,8 +306,7 @@ def simulate_case(
 
     def first_event(t, y, args, **kwargs):
         # Falls through zero at the first of the section's end (x = end) and a
-        # stall (rate = 0): both are positive inside a segment. One real condition
-        # makes the root finder's Newton step a scalar division (no LAPACK call).
+        # stall (rate = 0): both are positive inside a segment (see _bisection.py).
         segment = args[1]
         return jnp.minimum(segment.end - y[0], y[1])
 
@@ -318,7 +316,7 @@ def simulate_case(
 
     event = diffrax.Event(
         cond_fn=first_event,
-        root_finder=optx.Newton(rtol=1e-12, atol=1e-12, linear_solver=lx.Diagonal()),
+        root_finder=EventBisection(),
         direction=False,
     )
     # The minimum of T_V is tracked inside the solver (TrackingSolver). The points

@@ -191,6 +191,27 @@ class _Program:
         )
 
 
+class _Pending:
+    """A program being compiled in a background thread (:meth:`precompile`)."""
+
+    def __init__(self, future):
+        self.future = future
+
+
+_executor = None
+
+
+def _background():
+    """The thread pool that compiles precompiled programs (XLA releases the GIL
+    while it compiles, so compiling overlaps with tracing the next program)."""
+    global _executor
+    if _executor is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _executor = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1))
+    return _executor
+
+
 class StoredFunction:
     """A filtered jit of ``fn`` whose compiled executable is kept on disk per input
     structure (module docstring). Call it as ``fn``; ``plain`` is the
@@ -201,17 +222,46 @@ class StoredFunction:
         self.name = name or f"{fn.__module__}.{fn.__qualname__}"
         self._traceable = _without_host_callbacks(fn)
         self.plain = eqx.filter_jit(self._traceable)
-        self._programs: dict[str, _Program | None] = {}
+        self._programs: dict[str, _Program | _Pending | None] = {}
         functools.update_wrapper(self, fn)
 
     def __call__(self, *args, **kwargs):
+        found = self._find(args, kwargs, background=False)
+        if found is None:
+            return self._traced(args, kwargs)
+        key, leaves = found
+        program = self._programs[key]
+        if isinstance(program, _Pending):
+            program = self._programs[key] = program.future.result()
+        if program is None:  # not storable: the plain jit keeps it in memory
+            return self._traced(args, kwargs)
+        return program(leaves)
+
+    def precompile(self, *args, wait: bool = False, **kwargs) -> bool:
+        """Get the program for these arguments ready without calling it: load it
+        from the store, or trace it now and compile it in a background thread (a
+        later call waits for it; ``wait=True`` waits now). Tracing the next program
+        while XLA compiles this one is how :func:`optimize.trade_study` prepares its
+        three systems. Returns False when the store cannot be used for these
+        arguments (the first call then traces and compiles)."""
+        found = self._find(args, kwargs, background=True)
+        if found is None:
+            return False
+        program = self._programs[found[0]]
+        if wait and isinstance(program, _Pending):
+            program = self._programs[found[0]] = program.future.result()
+        return program is not None
+
+    def _find(self, args, kwargs, background: bool):
+        """(key, array leaves) of the program for these arguments, after loading or
+        compiling it into ``_programs``; None when the store cannot be used."""
         directory = _cache.store_directory()
         if directory is None or jax.process_count() > 1:
-            return self._traced(args, kwargs)
+            return None
         dynamic, static = eqx.partition((args, kwargs), eqx.is_array)
         leaves, treedef = jax.tree_util.tree_flatten(dynamic)
         if not all(_single_device(leaf) for leaf in leaves):
-            return self._traced(args, kwargs)
+            return None
         static_leaves, static_def = jax.tree_util.tree_flatten(static)
         text = "\n".join(
             [
@@ -226,16 +276,23 @@ class StoredFunction:
             ]
         )
         if _ADDRESS.search(text):
-            return self._traced(args, kwargs)
+            return None
         key = hashlib.sha256(text.encode()).hexdigest()[:40]
         if key not in self._programs:
-            self._programs[key] = self._load(directory, key) or self._compile(
-                directory, key, treedef, static, leaves
-            )
-        program = self._programs[key]
-        if program is None:  # not storable: the plain jit keeps it in memory
-            return self._traced(args, kwargs)
-        return program(leaves)
+            program = self._load(directory, key)
+            if program is None:
+                lowered = self._lower(treedef, static, leaves)
+                if lowered is None:
+                    program = None
+                elif background:
+                    future = _background().submit(
+                        self._compile, directory, key, *lowered
+                    )
+                    program = _Pending(future)
+                else:
+                    program = self._compile(directory, key, *lowered)
+            self._programs[key] = program
+        return key, leaves
 
     def _traced(self, args, kwargs):
         _count("traced")
@@ -255,10 +312,10 @@ class StoredFunction:
         _count("loaded")
         return _Program(compiled, skeleton)
 
-    def _compile(self, directory: Path, key: str, treedef, static, leaves):
-        """Trace, compile and store the program; None if it cannot be stored."""
-        from jax.experimental.serialize_executable import serialize
-
+    def _lower(self, treedef, static, leaves):
+        """(lowered program, output skeleton) over flat array inputs, or None when
+        the program cannot be stored (the plain jit traces it again then, and
+        reports any error as usual)."""
         structure: dict[str, Any] = {}
 
         def flat(dynamic_leaves):
@@ -282,13 +339,22 @@ class StoredFunction:
             lowered = jax.jit(flat).trace(specs).lower()
             if _UNSTORABLE.search(lowered.as_text()):
                 return None
+        except Exception:
+            return None
+        return lowered, structure["skeleton"]
+
+    def _compile(self, directory: Path, key: str, lowered, skeleton):
+        """Compile and store a lowered program; None if that fails."""
+        from jax.experimental.serialize_executable import serialize
+
+        try:
             compiled = lowered.compile()
-            payload = pickle.dumps((*serialize(compiled), structure["skeleton"]))
-        except Exception:  # the plain jit traces it again and reports any error
+            payload = pickle.dumps((*serialize(compiled), skeleton))
+        except Exception:
             return None
         _write(directory / f"{key}.jaxexe", payload)
         _count("stored")
-        return _Program(compiled, structure["skeleton"])
+        return _Program(compiled, skeleton)
 
 
 def _write(path: Path, payload: bytes) -> None:

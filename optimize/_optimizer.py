@@ -44,7 +44,6 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
@@ -55,6 +54,7 @@ from deployjax import (
     get_parameter,
     reaction_load,
     set_parameters,
+    stored_jit,
 )
 from deployjax._simulate import canonical_case
 
@@ -75,7 +75,7 @@ _MAX_OUTER = 60
 _LBFGS = optax.scale_by_lbfgs(memory_size=8)
 
 
-@jax.jit
+@stored_jit(name="optimize.lbfgs_direction")
 def _lbfgs_direction(gradient, state, z):
     """The L-BFGS preconditioned gradient at z, and the updated memory."""
     return _LBFGS.update(gradient, state, z)

@@ -4,7 +4,6 @@ with their Jacobians in z."""
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,6 +15,7 @@ from deployjax import (
     DesignVariable,
     set_parameters,
     simulate_case,
+    stored_jit,
 )
 from deployjax._simulate import canonical_case
 from deployjax._status import STATUS_NAMES
@@ -45,7 +45,7 @@ def _design_coordinates(values, lows, highs, log):
     return np.clip((scaled - low) / (high - low), 0.0, 1.0)
 
 
-@eqx.filter_jit
+@stored_jit(name="optimize.evaluate")
 def _evaluate(z, case, lows, highs, paths, log):
     """(objective and margins, their Jacobian in z, the run's status, min T_V and
     deployment time), by forward mode."""
@@ -131,6 +131,11 @@ class DesignProblem:
         #: The augmented Lagrangian's state at the end of the last solve.
         self.multipliers: np.ndarray | None = None
         self.penalty = 10.0
+
+    def precompile(self) -> None:
+        """Trace the compiled evaluator now and compile it in a background thread
+        (:meth:`deployjax.StoredFunction.precompile`), unless it is in the store."""
+        _evaluate.precompile(jnp.zeros(len(self.paths)), *self.compiled)
 
     def values(self, z) -> np.ndarray:
         return np.asarray(

@@ -13,6 +13,8 @@ from deployjax import SYSTEMS, Case, get_parameter, set_parameters
 
 from ._constraints import MARGIN_UNITS
 from ._optimizer import Iteration, OptimizedDesign, optimize_design
+from ._problem import DesignProblem
+from ._variables import design_variables
 
 #: The sweeps of ``deployjax trade --sweep``: name -> (axis label, default factors of
 #: the case's own value).
@@ -213,8 +215,21 @@ def trade_study(
             ``start``).
         **options: passed to :func:`optimize_design`.
     """
+    systems = _systems(case, systems)
+    if options.get("failure_probability") is None and "variables" not in options:
+        # Trace every system's evaluator first: XLA compiles each in the background
+        # while the next is traced (tracing holds the GIL, compiling does not). The
+        # largest first (more design variables: a wider Jacobian), so that its
+        # compilation starts earliest.
+        problems = []
+        for system in systems:
+            with_system = case.with_system(system)
+            variables = tuple(design_variables(with_system, system))
+            problems.append(DesignProblem(with_system, variables))
+        for problem in sorted(problems, key=lambda p: -len(p.paths)):
+            problem.precompile()
     designs = {}
-    for system in _systems(case, systems):
+    for system in systems:
         step = None if callback is None else (lambda it, s=system: callback(s, it))
         designs[system] = optimize_design(
             case,

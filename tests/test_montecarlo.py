@@ -211,9 +211,15 @@ def test_montecarlo_cli_json_csv_and_plot(capsys, tmp_path):
         "failure_probability",
         "quantiles",
         "worst",
-        "throughput",
+        "simulation_rate",
+        "wall_time",
+        "compile_time",
     }
     assert out["samples"] == N and out["seed"] == 3
+    # The rate excludes the compilation, which the wall time includes.
+    assert 0 <= out["compile_time"] < out["wall_time"]
+    rate = out["simulation_rate"]
+    assert rate * (out["wall_time"] - out["compile_time"]) == pytest.approx(N)
     assert sum(out["outcomes"].values()) == N
     assert set(out["failure_probability"]) == {"any", "slack", "stall", "late"}
     for value in out["failure_probability"].values():

@@ -1,0 +1,426 @@
+"""How long a user waits for the first answer: every command and public function in
+fresh processes, with an empty and a warm cache, beside a peer tool.
+
+Run from the repository root::
+
+    python benchmarks/first_answer.py             # commands, library, peer (~4 min)
+    python benchmarks/first_answer.py --suite     # also the test suite's wall time
+    python benchmarks/first_answer.py --skip peer --repeat 5
+
+Each figure is measured in fresh processes as a user meets it: ``empty`` with a new,
+empty ``DEPLOYJAX_CACHE_DIR`` (nothing traced, compiled or stored yet), ``warm``
+after one run of the same command has filled it. Warm figures are medians of
+``--repeat`` runs (min and max beside). The peer (``peer_aerosandbox.py``, needs
+``pip install aerosandbox``) answers ``deployjax minimum --system mortar``'s
+question by collocation; its answer must agree with deployjax's to 1e-6.
+
+Prints a table (measured, target, met?) and writes ``benchmarks/first_answer.json``.
+Timings on a shared machine vary by tens of percent: compare figures of one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+#: (figure, command line after ``deployjax``, warm target s, empty-cache target s).
+COMMANDS = (
+    ("simulate", ["simulate", "--json"], 1.5, None),
+    ("sensitivities", ["sensitivities", "--json"], 3.0, None),
+    ("minimum", ["minimum", "--system", "mortar", "--json"], 3.0, 12.0),
+    ("optimize", ["optimize", "--system", "drogue", "--json"], 4.0, None),
+    ("trade", ["trade", "--json"], 6.0, 20.0),
+    ("montecarlo", ["montecarlo", "-n", "100000", "--json"], 4.0, None),
+)
+
+#: The first call of a public function in a fresh Python process (target s).
+LIBRARY = (
+    (
+        "minimum_design",
+        "optimize.minimum_design(deployjax.default_case(), system='mortar')",
+        10.0,
+    ),
+    (
+        "optimize_design",
+        "optimize.optimize_design(deployjax.default_case(), system='drogue')",
+        5.0,
+    ),
+)
+_LIBRARY_SCRIPT = """
+import time, json
+start = time.perf_counter()
+import deployjax, optimize
+imported = time.perf_counter()
+result = {call}
+done = time.perf_counter()
+print(json.dumps({{"import_s": imported - start, "call_s": done - imported,
+                   "total_s": done - start}}))
+"""
+#: Test suite wall time target (s, 2 cores).
+SUITE_TARGET = 300.0
+
+
+def log(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def deployjax_command() -> list[str]:
+    found = shutil.which("deployjax")
+    return [found] if found else [sys.executable, "-m", "deployjax"]
+
+
+def run(argv: list[str], cache: Path, timeout: float = 1800) -> tuple[float, str]:
+    """Wall time (s) and stdout of one fresh process using the cache ``cache``."""
+    env = {**os.environ, "DEPLOYJAX_CACHE_DIR": str(cache)}
+    env.pop("DEPLOYJAX_NO_CACHE", None)
+    start = time.perf_counter()
+    done = subprocess.run(
+        argv, env=env, capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
+    elapsed = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"{argv} exited {done.returncode}: {done.stderr[-2000:]}")
+    return elapsed, done.stdout
+
+
+def spread(values: list[float]) -> dict:
+    return {
+        "median": float(np.median(values)),
+        "min": float(np.min(values)),
+        "max": float(np.max(values)),
+        "n": len(values),
+    }
+
+
+def measure_pair(argv: list[str], repeat: int, scratch: Path) -> dict:
+    """One run with an empty cache, then ``repeat`` runs with the cache it left."""
+    cache = Path(tempfile.mkdtemp(dir=scratch))
+    empty, out = run(argv, cache)
+    warm = [run(argv, cache)[0] for _ in range(repeat)]
+    return {"empty_s": empty, "warm_s": spread(warm), "stdout": out}
+
+
+def section_commands(repeat: int, scratch: Path) -> dict:
+    results = {}
+    for name, args, _, _ in COMMANDS:
+        log(f"command: deployjax {' '.join(args)}")
+        entry = measure_pair([*deployjax_command(), *args], repeat, scratch)
+        out = json.loads(entry.pop("stdout"))
+        if name == "montecarlo":  # the run's own split of its wall time
+            entry["simulation_rate_per_s"] = out["simulation_rate"]
+            entry["run_wall_time_s"] = out["wall_time"]
+            entry["run_compile_time_s"] = out["compile_time"]
+        if name == "minimum":
+            entry["value"] = out["value"]
+        results[name] = entry
+        log(f"  empty {entry['empty_s']:.2f} s, warm {entry['warm_s']['median']:.2f} s")
+    return results
+
+
+def section_library(repeat: int, scratch: Path) -> dict:
+    results = {}
+    for name, call, _ in LIBRARY:
+        log(f"library: {call}")
+        script = _LIBRARY_SCRIPT.format(call=call)
+        cache = Path(tempfile.mkdtemp(dir=scratch))
+        argv = [sys.executable, "-c", script]
+        empty = json.loads(run(argv, cache)[1])
+        warm = [json.loads(run(argv, cache)[1]) for _ in range(repeat)]
+        results[name] = {
+            "empty": empty,
+            "warm_total_s": spread([w["total_s"] for w in warm]),
+            "warm_call_s": spread([w["call_s"] for w in warm]),
+        }
+        log(f"  empty {empty['total_s']:.2f} s, warm {results[name]['warm_total_s']}")
+    return results
+
+
+def section_peer(repeat: int, scratch: Path, commands: dict) -> dict:
+    """AeroSandbox's answer and times beside deployjax's, in the same run."""
+    try:
+        import aerosandbox  # noqa: F401
+    except ImportError:
+        log("peer: aerosandbox is not installed (pip install aerosandbox): skipped")
+        return {"skipped": "aerosandbox is not installed"}
+    log("peer: AeroSandbox (fresh processes)")
+    peer_runs = []
+    for _ in range(repeat):
+        wall, out = run(
+            [sys.executable, str(HERE / "peer_aerosandbox.py"), "--repeat", "3"],
+            scratch,
+        )
+        peer_runs.append({"process_s": wall, **json.loads(out)})
+    log("peer: deployjax minimum_design re-solved in one process")
+    script = """
+import time, json, deployjax, optimize
+case = deployjax.default_case()
+optimize.minimum_design(case, system="mortar")
+times = []
+for _ in range(3):
+    start = time.perf_counter()
+    design = optimize.minimum_design(case, system="mortar")
+    times.append(time.perf_counter() - start)
+print(json.dumps({"value": design.value, "resolve_s": times}))
+"""
+    cache = Path(tempfile.mkdtemp(dir=scratch))
+    run([sys.executable, "-c", script], cache)  # fills the cache
+    ours = json.loads(run([sys.executable, "-c", script], cache)[1])
+    peer_value = peer_runs[0]["value"]
+    ours_value = commands.get("minimum", {}).get("value", ours["value"])
+    peer_process = spread([r["process_s"] for r in peer_runs])
+    peer_resolve = spread([t for r in peer_runs for t in r["resolve_s"]])
+    result = {
+        "peer_value": peer_value,
+        "deployjax_value": ours_value,
+        "relative_difference": abs(peer_value - ours_value) / abs(ours_value),
+        "peer_process_s": peer_process,
+        "peer_resolve_s": peer_resolve,
+        "deployjax_resolve_s": spread(ours["resolve_s"]),
+    }
+    if "minimum" in commands:
+        result["ratio_process_warm"] = (
+            commands["minimum"]["warm_s"]["median"] / peer_process["median"]
+        )
+        result["ratio_process_empty"] = (
+            commands["minimum"]["empty_s"] / peer_process["median"]
+        )
+    result["ratio_resolve"] = (
+        result["deployjax_resolve_s"]["median"] / peer_resolve["median"]
+    )
+    log(
+        f"  AeroSandbox {peer_value:.9f} m/s, deployjax {ours_value:.9f} m/s "
+        f"(relative difference {result['relative_difference']:.1e})"
+    )
+    return result
+
+
+def section_suite() -> dict:
+    log("suite: python -m pytest -q (a fresh cache of its own)")
+    start = time.perf_counter()
+    done = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={
+            k: v
+            for k, v in os.environ.items()
+            if k not in ("DEPLOYJAX_CACHE_DIR", "DEPLOYJAX_NO_CACHE")
+        },
+    )
+    wall = time.perf_counter() - start
+    return {
+        "wall_s": wall,
+        "returncode": done.returncode,
+        "summary": done.stdout.strip().splitlines()[-1] if done.stdout else "",
+    }
+
+
+def rows(results: dict) -> list[tuple[str, str, str, str]]:
+    """(figure, measured, target, met) rows of the table."""
+
+    def seconds(x):
+        return f"{x:.2f} s"
+
+    def warm(entry):
+        s = entry["warm_s"]
+        return f"{s['median']:.2f} s [{s['min']:.2f}-{s['max']:.2f}]"
+
+    def met(value, target):
+        return "yes" if value <= target else "NO"
+
+    out = []
+    commands = results.get("commands", {})
+    for name, args, warm_target, empty_target in COMMANDS:
+        if name not in commands:
+            continue
+        entry = commands[name]
+        label = f"deployjax {' '.join(args)}"
+        out.append(
+            (
+                f"{label}, warm cache",
+                warm(entry),
+                f"<= {warm_target:g} s",
+                met(entry["warm_s"]["median"], warm_target),
+            )
+        )
+        out.append(
+            (
+                f"{label}, empty cache",
+                seconds(entry["empty_s"]),
+                f"<= {empty_target:g} s" if empty_target else "",
+                met(entry["empty_s"], empty_target) if empty_target else "",
+            )
+        )
+        if name == "montecarlo":
+            out.append(
+                (
+                    "  its simulation rate (compilation excluded), warm",
+                    f"{entry['simulation_rate_per_s']:.4g} samples/s",
+                    "",
+                    "",
+                )
+            )
+    for name, _, target in LIBRARY:
+        entry = results.get("library", {}).get(name)
+        if entry is None:
+            continue
+        out.append(
+            (
+                f"first {name}() in a fresh process, empty cache",
+                f"{entry['empty']['total_s']:.2f} s (import {entry['empty']['import_s']:.2f})",
+                f"<= {target:g} s",
+                met(entry["empty"]["total_s"], target),
+            )
+        )
+        w = entry["warm_total_s"]
+        out.append(
+            (
+                f"first {name}() in a fresh process, warm cache",
+                f"{w['median']:.2f} s [{w['min']:.2f}-{w['max']:.2f}]",
+                f"<= {target:g} s",
+                met(w["median"], target),
+            )
+        )
+    peer = results.get("peer", {})
+    if "peer_value" in peer:
+        out += [
+            (
+                "AeroSandbox minimum velocity, fresh process",
+                f"{peer['peer_process_s']['median']:.2f} s",
+                "",
+                "",
+            ),
+            (
+                "AeroSandbox re-solve in the same process",
+                f"{peer['peer_resolve_s']['median']:.3f} s",
+                "",
+                "",
+            ),
+            (
+                "deployjax minimum_design re-solve in the same process",
+                f"{peer['deployjax_resolve_s']['median']:.3f} s",
+                "",
+                "",
+            ),
+            (
+                "answers (m/s): deployjax vs AeroSandbox",
+                f"{peer['deployjax_value']:.9f} vs {peer['peer_value']:.9f} "
+                f"({peer['relative_difference']:.1e})",
+                "<= 1e-6",
+                met(peer["relative_difference"], 1e-6),
+            ),
+        ]
+        if "ratio_process_warm" in peer:
+            out.append(
+                (
+                    "time ratio deployjax / AeroSandbox: process warm, empty",
+                    f"{peer['ratio_process_warm']:.2f}, {peer['ratio_process_empty']:.2f}",
+                    "",
+                    "",
+                )
+            )
+        out.append(
+            (
+                "time ratio deployjax / AeroSandbox: re-solve",
+                f"{peer['ratio_resolve']:.2f}",
+                "",
+                "",
+            )
+        )
+    suite = results.get("suite")
+    if suite:
+        out.append(
+            (
+                "test suite wall time (python -m pytest -q)",
+                f"{suite['wall_s']:.0f} s ({suite['summary']})",
+                f"<= {SUITE_TARGET:g} s",
+                met(suite["wall_s"], SUITE_TARGET),
+            )
+        )
+    return out
+
+
+def print_table(info: dict, table: list[tuple[str, str, str, str]]) -> None:
+    print(
+        f"{info['date']}  {info['cpu']}, {info['cores']} cores, jax {info['jax']}, "
+        f"python {info['python']}"
+    )
+    widths = [max(len(row[i]) for row in table) for i in range(4)]
+    header = ("figure", "measured", "target", "met")
+    widths = [max(w, len(h)) for w, h in zip(widths, header, strict=True)]
+    for row in (header, *table):
+        print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)))
+
+
+def machine() -> dict:
+    from importlib.metadata import version
+
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "jax": version("jax"),
+        "python": platform.python_version(),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="warm runs per figure")
+    parser.add_argument(
+        "--skip",
+        action="append",
+        default=[],
+        choices=("commands", "library", "peer"),
+        help="leave out a section",
+    )
+    parser.add_argument("--suite", action="store_true", help="time the test suite")
+    parser.add_argument("--output", type=Path, default=HERE / "first_answer.json")
+    args = parser.parse_args()
+    info = machine()
+    results: dict = {"machine": info}
+    with tempfile.TemporaryDirectory(prefix="deployjax-bench-") as scratch:
+        scratch = Path(scratch)
+        if "commands" not in args.skip:
+            results["commands"] = section_commands(args.repeat, scratch)
+        if "library" not in args.skip:
+            results["library"] = section_library(args.repeat, scratch)
+        if "peer" not in args.skip:
+            results["peer"] = section_peer(
+                args.repeat, scratch, results.get("commands", {})
+            )
+    if args.suite:
+        results["suite"] = section_suite()
+    table = rows(results)
+    results["table"] = [
+        dict(zip(("figure", "measured", "target", "met"), r, strict=True))
+        for r in table
+    ]
+    args.output.write_text(json.dumps(results, indent=1) + "\n")
+    print_table(info, table)
+
+
+if __name__ == "__main__":
+    main()

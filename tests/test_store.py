@@ -1,0 +1,129 @@
+"""The store of compiled programs (deployjax.stored_jit): the same results as the
+plain jit, bit for bit, and a later process that loads instead of tracing."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import deployjax as dj
+from deployjax._sensitivity import _stored_jacobian, reported_paths
+from deployjax._simulate import _simulate_jit, canonical_case
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _leaves_equal(a, b) -> bool:
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    return len(la) == len(lb) and all(
+        np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+        for x, y in zip(la, lb, strict=True)
+    )
+
+
+@pytest.mark.parametrize("system", ["mortar", "drogue", "rocket"])
+def test_stored_results_equal_the_plain_jit(system):
+    case = canonical_case(dj.default_case(system=system))
+    stored = _simulate_jit(case, save_series=True)
+    plain = _simulate_jit.plain(case, save_series=True)
+    assert _leaves_equal(stored, plain)
+    assert stored.status == plain.status  # the enumeration survives the store
+    paths = reported_paths(case)
+    assert _leaves_equal(_stored_jacobian(case, paths), _stored_jacobian.plain(case, paths))
+
+
+def test_inside_a_transformation_the_plain_jit_is_used():
+    case = canonical_case(dj.default_case())
+    outside = dj.simulate(case, save_series=False).deployment_time
+    # Under jit the arguments are tracers: the stored function traces as usual.
+    inside = jax.jit(lambda c: dj.simulate(c, save_series=False).deployment_time)(case)
+    assert float(inside) == float(outside)
+
+
+def test_values_share_a_program_and_structures_do_not():
+    double = dj.stored_jit(lambda x, scale: {"y": x * scale}, name="tests.double")
+    double(jnp.arange(3.0), 2.0)
+    double(jnp.arange(3.0) + 5.0, 2.0)  # other values: the same program
+    assert len(double._programs) == 1
+    double(jnp.arange(4.0), 2.0)  # another shape
+    double(jnp.arange(3.0), 3.0)  # another static argument
+    assert len(double._programs) == 3
+    assert float(double(jnp.arange(3.0), 3.0)["y"][2]) == 6.0
+
+
+_CHILD = """
+import json, sys
+import deployjax as dj
+result = dj.simulate(dj.default_case(system=sys.argv[1]))
+print(json.dumps({"statistics": dj.store_statistics(),
+                  "deployment_time": float(result.deployment_time),
+                  "status": dj.status_name(result.status)}))
+"""
+
+
+def _child(cache: Path, system: str = "drogue", **env) -> dict:
+    done = subprocess.run(
+        [sys.executable, "-c", _CHILD, system],
+        env={**os.environ, "DEPLOYJAX_CACHE_DIR": str(cache), **env},
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout)
+
+
+def test_a_later_process_loads_instead_of_tracing(tmp_path):
+    first = _child(tmp_path)
+    assert first["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}
+    stored = list((tmp_path / "exported").glob("*.jaxexe"))
+    assert len(stored) == 1
+    second = _child(tmp_path)
+    assert second["statistics"] == {"loaded": 1, "stored": 0, "traced": 0}
+    assert second["deployment_time"] == first["deployment_time"]
+    assert second["status"] == first["status"] == "full_stretch"
+    # A damaged file is traced again and replaced; the answer does not change.
+    stored[0].write_bytes(b"not a program")
+    third = _child(tmp_path)
+    assert third["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}
+    assert third["deployment_time"] == first["deployment_time"]
+    # With the caches off nothing is loaded or written.
+    off = _child(tmp_path / "off", DEPLOYJAX_NO_CACHE="1")
+    assert off["statistics"] == {"loaded": 0, "stored": 0, "traced": 1}
+    assert not (tmp_path / "off").exists()
+    assert off["deployment_time"] == first["deployment_time"]
+
+
+def test_an_unwritable_store_still_answers(tmp_path):
+    blocked = tmp_path / "file"
+    blocked.write_text("a file where the cache directory should be")
+    out = _child(blocked, system="mortar")
+    assert out["statistics"]["loaded"] == 0
+    assert out["status"] == "full_stretch"
+
+
+def test_failed_checks_are_nan_not_host_callbacks():
+    # equinox's runtime checks (here lineax's on a tangent linear solve) are traced
+    # in their NaN mode inside stored functions: no host callback is compiled in.
+    import lineax as lx
+
+    def solve(matrix, vector):
+        return jax.jvp(
+            lambda m: lx.linear_solve(lx.MatrixLinearOperator(m), vector).value,
+            (matrix,),
+            (jnp.ones_like(matrix),),
+        )[1]
+
+    stored = dj.stored_jit(solve, name="tests.solve")
+    text = eqx.filter_jit(stored._traceable).lower(jnp.eye(2), jnp.ones(2)).as_text()
+    assert "callback" not in text
+    singular = stored(jnp.zeros((2, 2)), jnp.ones(2))
+    assert np.all(np.isnan(np.asarray(singular)))
