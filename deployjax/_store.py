@@ -15,16 +15,19 @@ The store is the folder ``exported/`` of the compilation cache directory
 the function, the static parts and the shapes and dtypes of its arguments, the
 source of deployjax and of the function's own package, the versions of the JAX
 stack, the platform, the device and (on a CPU) the processor's model and
-instruction-set flags, and the float64 setting. A change to any of them makes a new
-file, so a stale executable is never used. Results are those of the function traced
-in this process, bit for bit (the tests check it).
+instruction-set flags, ``XLA_FLAGS`` and the float64 setting. A change to any of
+them makes a new file, so a stale executable is never used. Results are those of
+the function traced in this process, bit for bit (the tests check it).
 
 The store is skipped (the function is traced as by ``equinox.filter_jit``) when
 ``DEPLOYJAX_NO_CACHE`` is set, inside another transformation (tracer arguments),
 for arguments on several devices or under several processes, and for a program with
-a host callback or a LAPACK call (neither survives serialization). Reading or
-writing the store never fails a call: a file that cannot be read is traced again, one
-that cannot be written is not kept.
+a host callback or a LAPACK call (neither survives serialization). An executable
+that XLA took from JAX's persistent cache (the store's file was deleted but not
+the cache's) is used but not stored: on a CPU it does not serialize completely.
+Clear the whole cache directory, not only ``exported/``. Reading or writing the
+store never fails a call: a file that cannot be read is traced again, one that
+cannot be written is not kept.
 """
 
 from __future__ import annotations
@@ -71,6 +74,30 @@ def store_statistics() -> dict[str, int]:
 def _count(what: str) -> None:
     with _lock:
         _statistics[what] += 1
+
+
+_compile_thread = threading.local()
+_listening = False
+
+
+def _on_monitoring_event(event: str, **kwargs) -> None:
+    if event == "/jax/compilation_cache/cache_hits":
+        _compile_thread.hits = getattr(_compile_thread, "hits", 0) + 1
+
+
+def _persistent_cache_hits() -> int:
+    """Hits of JAX's persistent compilation cache in this thread so far.
+
+    An executable that JAX loaded from its persistent cache does not serialize
+    completely on a CPU (XLA leaves out kernels, and the stored copy fails in a
+    new process with "Function ... not found"); such a compile is kept in memory
+    only, never written to the store.
+    """
+    global _listening
+    if not _listening:
+        jax.monitoring.register_event_listener(_on_monitoring_event)
+        _listening = True
+    return getattr(_compile_thread, "hits", 0)
 
 
 class _Slot:
@@ -131,6 +158,7 @@ def _environment_text() -> str:
             f"client={device.client.platform_version}",
             f"processor={_processor() if device.platform == 'cpu' else ''}",
             f"x64={jax.config.jax_enable_x64}",
+            f"xla_flags={os.environ.get('XLA_FLAGS', '')}",
         ]
     )
 
@@ -281,7 +309,7 @@ class StoredFunction:
         if key not in self._programs:
             program = self._load(directory, key)
             if program is None:
-                lowered = self._lower(treedef, static, leaves)
+                lowered = self._lower(key, treedef, static, leaves)
                 if lowered is None:
                     program = None
                 elif background:
@@ -312,7 +340,7 @@ class StoredFunction:
         _count("loaded")
         return _Program(compiled, skeleton)
 
-    def _lower(self, treedef, static, leaves):
+    def _lower(self, key: str, treedef, static, leaves):
         """(lowered program, output skeleton) over flat array inputs, or None when
         the program cannot be stored (the plain jit traces it again then, and
         reports any error as usual)."""
@@ -331,6 +359,9 @@ class StoredFunction:
             )
             return out_leaves
 
+        # The program's own name (JAX's persistent cache keys hash it): no other
+        # program's executable can be taken for this one's (see _compile).
+        flat.__name__ = flat.__qualname__ = f"deployjax_{key}"
         specs = [
             jax.ShapeDtypeStruct(shape, dtype, weak_type=weak)
             for shape, dtype, weak in map(_abstract, leaves)
@@ -348,7 +379,11 @@ class StoredFunction:
         from jax.experimental.serialize_executable import serialize
 
         try:
+            hits = _persistent_cache_hits()
             compiled = lowered.compile()
+            if _persistent_cache_hits() != hits:  # not serializable: memory only
+                _count("traced")
+                return _Program(compiled, skeleton)
             payload = pickle.dumps((*serialize(compiled), skeleton))
         except Exception:
             return None

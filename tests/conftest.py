@@ -23,6 +23,7 @@ def pytest_unconfigure(config):
     if _OWN_CACHE:
         shutil.rmtree(os.environ["DEPLOYJAX_CACHE_DIR"], ignore_errors=True)
 
+
 DEFAULT_CASE = (
     Path(__file__).resolve().parents[1] / "deployjax" / "cases" / "default.toml"
 )

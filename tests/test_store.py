@@ -36,7 +36,9 @@ def test_stored_results_equal_the_plain_jit(system):
     assert _leaves_equal(stored, plain)
     assert stored.status == plain.status  # the enumeration survives the store
     paths = reported_paths(case)
-    assert _leaves_equal(_stored_jacobian(case, paths), _stored_jacobian.plain(case, paths))
+    assert _leaves_equal(
+        _stored_jacobian(case, paths), _stored_jacobian.plain(case, paths)
+    )
 
 
 def test_inside_a_transformation_the_plain_jit_is_used():
@@ -90,11 +92,19 @@ def test_a_later_process_loads_instead_of_tracing(tmp_path):
     assert second["statistics"] == {"loaded": 1, "stored": 0, "traced": 0}
     assert second["deployment_time"] == first["deployment_time"]
     assert second["status"] == first["status"] == "full_stretch"
-    # A damaged file is traced again and replaced; the answer does not change.
+    # A damaged file is traced again, and compiled from JAX's persistent cache
+    # (which the first process filled): that executable is used but not stored
+    # (on a CPU it does not serialize completely). The answer does not change.
     stored[0].write_bytes(b"not a program")
     third = _child(tmp_path)
-    assert third["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}
+    assert third["statistics"] == {"loaded": 0, "stored": 0, "traced": 1}
     assert third["deployment_time"] == first["deployment_time"]
+    # Without JAX's entry either, it is compiled afresh and stored again.
+    for entry in tmp_path.glob("jit_deployjax_*"):
+        entry.unlink()
+    fourth = _child(tmp_path)
+    assert fourth["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}
+    assert _child(tmp_path)["statistics"] == {"loaded": 1, "stored": 0, "traced": 0}
     # With the caches off nothing is loaded or written.
     off = _child(tmp_path / "off", DEPLOYJAX_NO_CACHE="1")
     assert off["statistics"] == {"loaded": 0, "stored": 0, "traced": 1}
