@@ -27,6 +27,7 @@ import optimistix as optx
 from ._case import Case
 from ._dynamics import GroundTestDynamics
 from ._simulate import FORWARD_MODE, DeploymentResult, simulate, simulate_case
+from ._store import stored_jit
 from ._systems import Drogue, Rocket
 
 GROUND_TEST = GroundTestDynamics()
@@ -326,7 +327,7 @@ def _residuals(case, indices, data: _Data, physical, weights):
     return jnp.concatenate([position, (model_rate - data.rate) * weights[1]])
 
 
-@eqx.filter_jit
+@stored_jit(name="deployjax.fit_solve")
 def _solve(case, indices, data, start, weights, solver, max_steps):
     solution = optx.least_squares(
         lambda u, w: _residuals(case, indices, data, jnp.exp(u), w),
@@ -339,7 +340,7 @@ def _solve(case, indices, data, start, weights, solver, max_steps):
     return solution.value, solution.result, solution.stats["num_steps"]
 
 
-@eqx.filter_jit
+@stored_jit(name="deployjax.fit_jacobian")
 def _jacobian(case, indices, data, physical, weights):
     return jax.jacfwd(lambda p: _residuals(case, indices, data, p, weights))(physical)
 

@@ -16,7 +16,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -90,8 +89,9 @@ def _draw(index, key, case, dispersions, lows, highs):
     return jnp.stack(values)
 
 
-@eqx.filter_jit
-def _draw_batch(indices, key, case, dispersions, lows, highs):
+@stored_jit(name="deployjax.draw_batch")
+def _draw_batch(indices, key_data, case, dispersions, lows, highs):
+    key = jax.random.wrap_key_data(key_data)
     return jax.vmap(lambda i: _draw(i, key, case, dispersions, lows, highs))(indices)
 
 
@@ -131,7 +131,7 @@ def draw_samples(case: Case, indices, seed: int = 0) -> dict[str, np.ndarray]:
     lows, highs = _physical_bounds(case)
     values = _draw_batch(
         jnp.asarray(indices),
-        jax.random.key(seed),
+        jax.random.key_data(jax.random.key(seed)),
         canonical_case(case.without_study_settings()),
         case.dispersions,
         lows,
@@ -469,11 +469,14 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing,
     return total
 
 
-@eqx.filter_jit
-def _smooth_chunk(x, paths, indices, weights, key, case, lows, highs, smoothing, modes):
+@stored_jit(name="deployjax.smooth_chunk")
+def _smooth_chunk(
+    x, paths, indices, weights, key_data, case, lows, highs, smoothing, modes
+):
     """The chunk's sums and their Jacobian in x (reverse mode, one backward pass per
     mode: under vmap, forward mode's event JVPs meet NaN in the lanes whose event
     does not fire)."""
+    key = jax.random.wrap_key_data(key_data)
     total = _smooth_total(
         x, paths, indices, weights, key, case, lows, highs, smoothing, modes
     )
@@ -529,7 +532,7 @@ def failure_sensitivity(
     full = canonical_case(case)
     x = jnp.asarray([float(get_parameter(full, p)) for p in parameters])
     lows, highs = _physical_bounds(case)
-    key = jax.random.key(seed)
+    key = jax.random.key_data(jax.random.key(seed))
     chunk = min(chunk_size, samples)
     value = np.zeros(len(modes))
     jacobian = np.zeros((len(modes), len(parameters)))

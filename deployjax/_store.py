@@ -21,13 +21,13 @@ the function traced in this process, bit for bit (the tests check it).
 
 The store is skipped (the function is traced as by ``equinox.filter_jit``) when
 ``DEPLOYJAX_NO_CACHE`` is set, inside another transformation (tracer arguments),
-for arguments on several devices or under several processes, and for a program with
-a host callback or a LAPACK call (neither survives serialization). An executable
-that XLA took from JAX's persistent cache (the store's file was deleted but not
-the cache's) is used but not stored: on a CPU it does not serialize completely.
-Clear the whole cache directory, not only ``exported/``. Reading or writing the
-store never fails a call: a file that cannot be read is traced again, one that
-cannot be written is not kept.
+for arguments on several devices or under several processes. A program with a host
+callback (an object of its process), or whose executable XLA took from JAX's
+persistent cache (the store's file was deleted but not the cache's: on a CPU such an
+executable does not serialize completely), is used in memory but not stored: clear
+the whole cache directory, not only ``exported/``. Reading or writing the store
+never fails a call: a file that cannot be read is traced again, one that cannot be
+written is not kept.
 """
 
 from __future__ import annotations
@@ -51,14 +51,17 @@ from . import _cache
 __all__ = ["StoredFunction", "store_statistics", "stored_jit"]
 
 #: Version of the file layout (part of every key).
-_FORMAT = 2
+_FORMAT = 3
 #: The JAX stack whose versions are part of every key.
 _STACK = ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax", "optax")
 #: A static part whose text holds a memory address differs in every process.
 _ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
-#: Custom calls that do not survive serialization: host callbacks refer to Python
-#: objects of this process, and LAPACK's kernels are bound at run time.
-_UNSTORABLE = re.compile(r"custom_call @\w*(callback|lapack)")
+#: Host callbacks refer to Python objects of this process: a program with one is
+#: compiled and used in memory, never stored.
+_HOST_CALLBACK = re.compile(r"custom_call @\w*callback")
+#: LAPACK's kernels are bound to the process when a program using them is lowered;
+#: a stored program that calls them needs that done first (:func:`_bind_lapack`).
+_LAPACK = re.compile(r"custom_call @lapack_")
 
 _statistics = {"loaded": 0, "stored": 0, "traced": 0}
 _lock = threading.Lock()
@@ -98,6 +101,15 @@ def _persistent_cache_hits() -> int:
         jax.monitoring.register_event_listener(_on_monitoring_event)
         _listening = True
     return getattr(_compile_thread, "hits", 0)
+
+
+@functools.cache
+def _bind_lapack() -> None:
+    """Bind LAPACK's kernels in this process, as lowering any LAPACK call does
+    (a stored program that calls LAPACK would crash without them)."""
+    import jax.numpy as jnp
+
+    jax.jit(jnp.linalg.qr).lower(jnp.zeros((1, 1)))
 
 
 class _Slot:
@@ -161,6 +173,16 @@ def _environment_text() -> str:
             f"xla_flags={os.environ.get('XLA_FLAGS', '')}",
         ]
     )
+
+
+def _stable_repr(leaf) -> str:
+    """A static leaf as text that is the same in every process: a function or class
+    by its qualified name (``repr`` would hold its address)."""
+    import types
+
+    if isinstance(leaf, types.FunctionType | types.BuiltinFunctionType | type):
+        return f"<{type(leaf).__name__} {leaf.__module__}.{leaf.__qualname__}>"
+    return repr(leaf)
 
 
 def _abstract(leaf) -> tuple:
@@ -261,7 +283,7 @@ class StoredFunction:
         program = self._programs[key]
         if isinstance(program, _Pending):
             program = self._programs[key] = program.future.result()
-        if program is None:  # not storable: the plain jit keeps it in memory
+        if program is None:  # it could not be lowered: the plain jit reports why
             return self._traced(args, kwargs)
         return program(leaves)
 
@@ -299,7 +321,7 @@ class StoredFunction:
                 _package_digest(self.fn.__module__.split(".")[0]),
                 str(treedef),
                 str(static_def),
-                repr(static_leaves),
+                "[" + ", ".join(map(_stable_repr, static_leaves)) + "]",
                 repr([_abstract(leaf) for leaf in leaves]),
             ]
         )
@@ -331,7 +353,9 @@ class StoredFunction:
 
         try:
             with open(directory / f"{key}.jaxexe", "rb") as file:
-                serialized, in_tree, out_tree, skeleton = pickle.load(file)
+                serialized, in_tree, out_tree, skeleton, lapack = pickle.load(file)
+            if lapack:
+                _bind_lapack()
             compiled = deserialize_and_load(
                 serialized, in_tree, out_tree, execution_devices=jax.local_devices()[:1]
             )
@@ -341,9 +365,9 @@ class StoredFunction:
         return _Program(compiled, skeleton)
 
     def _lower(self, key: str, treedef, static, leaves):
-        """(lowered program, output skeleton) over flat array inputs, or None when
-        the program cannot be stored (the plain jit traces it again then, and
-        reports any error as usual)."""
+        """``(lowered program over flat array inputs, output skeleton, whether it
+        can be stored, whether it calls LAPACK)``, or None when lowering fails (the
+        plain jit traces it again then, and reports the error as usual)."""
         structure: dict[str, Any] = {}
 
         def flat(dynamic_leaves):
@@ -368,23 +392,26 @@ class StoredFunction:
         ]
         try:
             lowered = jax.jit(flat).trace(specs).lower()
-            if _UNSTORABLE.search(lowered.as_text()):
-                return None
+            text = lowered.as_text()
         except Exception:
             return None
-        return lowered, structure["skeleton"]
+        storable = not _HOST_CALLBACK.search(text)
+        return lowered, structure["skeleton"], storable, bool(_LAPACK.search(text))
 
-    def _compile(self, directory: Path, key: str, lowered, skeleton):
-        """Compile and store a lowered program; None if that fails."""
+    def _compile(self, directory, key, lowered, skeleton, storable, lapack):
+        """Compile a lowered program and store it (when it can be); None if
+        compiling fails."""
         from jax.experimental.serialize_executable import serialize
 
         try:
             hits = _persistent_cache_hits()
             compiled = lowered.compile()
-            if _persistent_cache_hits() != hits:  # not serializable: memory only
+            # An executable from JAX's persistent cache does not serialize
+            # completely: keep it in memory only.
+            if not storable or _persistent_cache_hits() != hits:
                 _count("traced")
                 return _Program(compiled, skeleton)
-            payload = pickle.dumps((*serialize(compiled), skeleton))
+            payload = pickle.dumps((*serialize(compiled), skeleton, lapack))
         except Exception:
             return None
         _write(directory / f"{key}.jaxexe", payload)

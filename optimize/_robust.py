@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -21,6 +20,7 @@ from deployjax import (
     set_parameters,
     simulate,
     status_name,
+    stored_jit,
 )
 from deployjax._simulate import canonical_case
 
@@ -102,7 +102,7 @@ class ChanceConstraint:
         )
 
 
-@eqx.filter_jit
+@stored_jit(name="optimize.closed_form")
 def _closed_form(z, case, lows, highs, paths, log):
     """Objective, reaction-load margin, their gradients in z and d values / dz (no
     simulation: eq. (9) and the weight relations are closed form)."""

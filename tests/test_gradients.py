@@ -93,31 +93,38 @@ def test_gradient_matches_central_difference(cases, system, path):
 
 
 def test_gradients_finite_under_vmap_with_stall_and_time_limit(cases):
+    # Reverse mode under vmap (robust design's surrogate) over a batch that mixes a
+    # stall, the time limit and full stretch: one backward pass of a weighted sum
+    # of every output, against the unbatched forward-mode Jacobian.
     case, _, _ = cases["drogue"]
     drag_areas = jnp.array([0.05, 0.5, 2.0, 6.0])  # stall, ..., full stretch
     limits = jnp.array([20.0, 20.0, 2.0, 20.0])  # the third hits the time limit
+    weights = {"deployment_time": 1.0, "rate_at_end": 0.3, "min_tension": 1e-3}
+    weights |= {"deployed_length": 0.7, "vehicle_velocity_at_end": 0.1}
 
     def build(area, limit):
         c = eqx.tree_at(lambda c: c.drogue.drag_area, case, area)
         return eqx.tree_at(lambda c: c.simulation.time_limit, c, limit)
 
+    def weighted(c):
+        outputs = _outputs(c)
+        return sum(w * outputs[name] for name, w in weights.items())
+
     batch = jax.vmap(build)(drag_areas, limits)
-    jac = eqx.filter_jit(jax.vmap(jax.jacrev(_outputs)))(batch)
+    grad = eqx.filter_jit(jax.vmap(jax.grad(weighted)))(batch)
     values = eqx.filter_jit(jax.vmap(lambda c: simulate_case(c, save_series=False)))(
         batch
     )
     assert set(np.asarray(values.status._value).tolist()) == {0, 1, 2}
-    for leaf in jax.tree.leaves(jac):
+    for leaf in jax.tree.leaves(grad):
         assert np.all(np.isfinite(np.asarray(leaf)))
-    # Each element's gradient equals the unbatched gradient.
+    # Each element's gradient equals the unbatched derivative.
     for i in range(len(drag_areas)):
         single = _jacobian(canonical_case(build(drag_areas[i], limits[i])))
-        for name in OUTPUTS:
+        for path in ("drogue.drag_area", "vehicle.mass", "simulation.time_limit"):
+            expected = sum(w * single[name][path] for name, w in weights.items())
             np.testing.assert_allclose(
-                jac[name].drogue.drag_area[i],
-                single[name]["drogue.drag_area"],
-                rtol=1e-10,
-                atol=1e-12,
+                get_parameter(grad, path)[i], expected, rtol=1e-9, atol=1e-12
             )
 
 

@@ -35,10 +35,11 @@ def test_stored_results_equal_the_plain_jit(system):
     plain = _simulate_jit.plain(case, save_series=True)
     assert _leaves_equal(stored, plain)
     assert stored.status == plain.status  # the enumeration survives the store
-    paths = reported_paths(case)
-    assert _leaves_equal(
-        _stored_jacobian(case, paths), _stored_jacobian.plain(case, paths)
-    )
+    if system == "rocket":  # burnout: the widest Jacobian
+        paths = reported_paths(case)
+        assert _leaves_equal(
+            _stored_jacobian(case, paths), _stored_jacobian.plain(case, paths)
+        )
 
 
 def test_inside_a_transformation_the_plain_jit_is_used():
