@@ -269,7 +269,7 @@ from deployjax._simulate import _simulate_jit, canonical_case
 case = canonical_case(dj.default_case())
 kwargs = dict(save_series=True, dynamics=dj.FlightDynamics(), sample_times=None,
               adjoint=dj.REVERSE_MODE)
-lowered = _simulate_jit.lower(case, **kwargs)
+lowered = _simulate_jit.plain.lower(case, **kwargs)  # the trace the store saves
 t4 = time.perf_counter()
 compiled = lowered.compile()
 t5 = time.perf_counter()
@@ -699,9 +699,9 @@ def section_memory(ctx) -> dict:
                 "peak_rss_gib": done["max_rss_bytes"] / 2**30,
                 "wall_s": done["wall_s"],
                 "returncode": done["returncode"],
-                "throughput_per_s": parsed.get("throughput"),
+                "simulation_rate_per_s": parsed.get("simulation_rate"),
                 "compile_time_s": parsed.get("compile_time"),
-                "elapsed_s": parsed.get("elapsed"),
+                "wall_time_s": parsed.get("wall_time"),
                 "error": None if parsed else done["stderr_tail"],
             }
             log(f"  montecarlo -n {samples}: {out[label]['peak_rss_gib']:.2f} GiB")

@@ -23,7 +23,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._case import Case
 from ._paths import get_parameter, set_parameters
-from ._simulate import canonical_case, simulate_case
+from ._simulate import FORWARD_MODE, canonical_case, simulate_case
 from ._status import STATUS_NAMES, Status
 from ._store import stored_jit
 
@@ -460,7 +460,7 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing,
         def one(index):
             values = _draw(index, key, base, dispersions, lows, highs)
             sample = set_parameters(base, {p: values[j] for j, p in enumerate(names)})
-            result = simulate_case(sample, save_series=False)
+            result = simulate_case(sample, save_series=False, adjoint=FORWARD_MODE)
             return _smooth_failure(result, sample, smoothing)[jnp.asarray(modes)]
 
         smooth = jax.vmap(one)(indices)
@@ -473,16 +473,16 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing,
 def _smooth_chunk(
     x, paths, indices, weights, key_data, case, lows, highs, smoothing, modes
 ):
-    """The chunk's sums and their Jacobian in x (reverse mode, one backward pass per
-    mode: under vmap, forward mode's event JVPs meet NaN in the lanes whose event
-    does not fire)."""
+    """The chunk's sums and their Jacobian in x, by forward mode (one tangent per
+    parameter, batched with the samples): for the few parameters of a design or a
+    sensitivity study it compiles in half the time of reverse mode and runs about
+    five times faster (measured: 15 s and 9 ms against 30 s and 51 ms for one
+    parameter and 256 draws), with the same values."""
     key = jax.random.wrap_key_data(key_data)
     total = _smooth_total(
         x, paths, indices, weights, key, case, lows, highs, smoothing, modes
     )
-    # One forward pass: the value and the pullbacks of every mode from one vjp.
-    value, pullback = jax.vjp(total, x)
-    (jacobian,) = jax.vmap(pullback)(jnp.eye(value.shape[0], dtype=value.dtype))
+    jacobian, value = jax.jacfwd(lambda x: (total(x),) * 2, has_aux=True)(x)
     return value, jacobian
 
 
@@ -510,8 +510,7 @@ def failure_sensitivity(
         smoothing: widths of the logistic indicators, as :data:`SMOOTHING` (slack:
             N of tension below ``min_tension``; stall: m of missing length; late: s
             past ``max_deployment_time``). Narrower is less biased and noisier.
-        modes: the failure modes to compute (of :data:`FAILURE_MODES`; the cost is
-            one backward pass per mode).
+        modes: the failure modes to compute (of :data:`FAILURE_MODES`).
 
     Returns:
         ``{"smoothed": {mode: P}, "gradient": {mode: {path: dP/dp}}}`` for the

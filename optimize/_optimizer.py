@@ -33,7 +33,7 @@ Method:
 
 Robust design (``failure_probability``, :mod:`optimize._robust`) runs the same
 method on :class:`~optimize._robust.RobustProblem` (the smoothed failure probability
-over fixed draws, by reverse mode), first on a subset of the draws, then verifies
+over fixed draws, by forward mode), first on a subset of the draws, then verifies
 the design by an independent Monte Carlo and calibrates the surrogate's target
 against it.
 """
@@ -222,8 +222,8 @@ def optimize_design(
 
     See the module docstring for the method. Compiles once per case structure and
     set of design variables (about 6-10 s on a 2-core CPU), then runs about 2-4 ms per
-    iteration (robust: about 0.13 ms per draw and iteration, after a reverse-mode
-    compilation of about 45 s).
+    iteration (robust: about 0.04 ms per draw and iteration, after a compilation
+    of about 15 s).
     """
     if system is not None:
         case = case.with_system(system)

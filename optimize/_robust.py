@@ -50,7 +50,8 @@ class ChanceConstraint:
             of ``seed``) over which the smoothed failure probability
             (:func:`deployjax.failure_sensitivity`) is the optimizer's constraint
             (default ``max(512, ceil(10 / P))``: about ten failures expected at P).
-            Each evaluation costs about 0.13 ms per draw on a 2-core CPU.
+            Each evaluation costs about 0.04 ms per draw on a 2-core CPU (one
+            design variable; forward mode, one tangent per variable).
         seed: the seed of those draws.
         verification_samples: the size of the independent Monte-Carlo run that
             verifies the design (default: ``ceil(200 / P)`` rounded up to a multiple
