@@ -9,6 +9,8 @@ times of section ends and of burnout are differentiable: gradients with respect 
 section's length or the rocket's total impulse are exact, not smeared.
 """
 
+import dataclasses
+
 import diffrax
 import equinox as eqx
 import jax
@@ -484,13 +486,21 @@ _simulate_jit = StoredFunction(simulate_case, name="deployjax.simulate")
 
 
 def canonical_case(case: Case) -> Case:
-    """``case`` with every numeric leaf a strongly typed float array.
+    """``case`` as the compiled functions take it: every numeric leaf a strongly
+    typed float array, and the case's and sections' names (labels the simulation
+    does not read) empty.
 
     ``eqx.tree_at(..., case, jnp.asarray(900.0))`` makes a *weakly* typed leaf, and a
-    jitted function compiles again for a change of weak type; normalising first keeps
-    one compiled function per case structure.
+    jitted function compiles again for a change of weak type; names are static
+    fields, so two cases that differ only in their labels would compile twice.
+    Normalising first keeps one compiled function per case structure.
     """
-    return jax.tree.map(lambda leaf: jnp.asarray(leaf, dtype=float), case)
+    parachute = case.parachute
+    sections = tuple(dataclasses.replace(s, name="") for s in parachute.sections)
+    unnamed = dataclasses.replace(
+        case, name="", parachute=dataclasses.replace(parachute, sections=sections)
+    )
+    return jax.tree.map(lambda leaf: jnp.asarray(leaf, dtype=float), unnamed)
 
 
 def simulate(

@@ -11,7 +11,8 @@ loads the executable instead of tracing, lowering and compiling: the simulation'
 first answer takes a fraction of a second instead of seconds.
 
 The store is the folder ``exported/`` of the compilation cache directory
-(:mod:`._cache`). A file's name is a hash of everything the executable depends on:
+(:mod:`._cache`). A file's name is the function's and a hash of everything the
+executable depends on:
 the function, the static parts and the shapes and dtypes of its arguments, the
 source of deployjax and of the function's own package, the versions of the JAX
 stack, the platform, the device and (on a CPU) the processor's model and
@@ -352,7 +353,7 @@ class StoredFunction:
         from jax.experimental.serialize_executable import deserialize_and_load
 
         try:
-            with open(directory / f"{key}.jaxexe", "rb") as file:
+            with open(directory / f"{self.name}-{key}.jaxexe", "rb") as file:
                 serialized, in_tree, out_tree, skeleton, lapack = pickle.load(file)
             if lapack:
                 _bind_lapack()
@@ -414,7 +415,7 @@ class StoredFunction:
             payload = pickle.dumps((*serialize(compiled), skeleton, lapack))
         except Exception:
             return None
-        _write(directory / f"{key}.jaxexe", payload)
+        _write(directory / f"{self.name}-{key}.jaxexe", payload)
         _count("stored")
         return _Program(compiled, skeleton)
 

@@ -56,7 +56,6 @@ from deployjax import (
     set_parameters,
     stored_jit,
 )
-from deployjax._simulate import canonical_case
 
 from ._objective import objective, weight_breakdown
 from ._problem import DesignProblem
@@ -574,6 +573,6 @@ def _result(
         at_bounds=at_bounds,
         iterations=len(history),
         history=tuple(history),
-        case=canonical_case(set_parameters(problem.original, problem.design(z))),
+        case=set_parameters(problem.original, problem.design(z)),
         robust=robust,
     )

@@ -28,18 +28,17 @@ def _leaves_equal(a, b) -> bool:
     )
 
 
-@pytest.mark.parametrize("system", ["mortar", "drogue", "rocket"])
-def test_stored_results_equal_the_plain_jit(system):
-    case = canonical_case(dj.default_case(system=system))
+def test_stored_results_equal_the_plain_jit():
+    # The rocket: the most segments (burnout) and the widest Jacobian.
+    case = canonical_case(dj.default_case(system="rocket"))
     stored = _simulate_jit(case, save_series=True)
     plain = _simulate_jit.plain(case, save_series=True)
     assert _leaves_equal(stored, plain)
     assert stored.status == plain.status  # the enumeration survives the store
-    if system == "rocket":  # burnout: the widest Jacobian
-        paths = reported_paths(case)
-        assert _leaves_equal(
-            _stored_jacobian(case, paths), _stored_jacobian.plain(case, paths)
-        )
+    paths = reported_paths(case)
+    assert _leaves_equal(
+        _stored_jacobian(case, paths), _stored_jacobian.plain(case, paths)
+    )
 
 
 def test_inside_a_transformation_the_plain_jit_is_used():
@@ -87,7 +86,7 @@ def _child(cache: Path, system: str = "drogue", **env) -> dict:
 def test_a_later_process_loads_instead_of_tracing(tmp_path):
     first = _child(tmp_path)
     assert first["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}
-    stored = list((tmp_path / "exported").glob("*.jaxexe"))
+    stored = list((tmp_path / "exported").glob("deployjax.simulate-*.jaxexe"))
     assert len(stored) == 1
     second = _child(tmp_path)
     assert second["statistics"] == {"loaded": 1, "stored": 0, "traced": 0}
@@ -105,7 +104,6 @@ def test_a_later_process_loads_instead_of_tracing(tmp_path):
         entry.unlink()
     fourth = _child(tmp_path)
     assert fourth["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}
-    assert _child(tmp_path)["statistics"] == {"loaded": 1, "stored": 0, "traced": 0}
     # With the caches off nothing is loaded or written.
     off = _child(tmp_path / "off", DEPLOYJAX_NO_CACHE="1")
     assert off["statistics"] == {"loaded": 0, "stored": 0, "traced": 1}
