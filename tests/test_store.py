@@ -11,7 +11,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 import deployjax as dj
 from deployjax._sensitivity import _stored_jacobian, reported_paths
