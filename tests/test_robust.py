@@ -24,8 +24,9 @@ DISPERSED = dj.load_case(
     __import__("pathlib").Path(dj.__file__).parent / "cases" / "dispersed.toml"
 )
 VELOCITY = "mortar.ejection_velocity"
-#: Small sizes: a 10 % requirement resolved by 64 draws and 2048 fresh samples.
-CHANCE = ChanceConstraint(0.1, draws=64, verification_samples=2048)
+#: Small sizes: a 10 % requirement resolved by 128 draws (the uncertainty notebook's
+#: surrogate size: one compiled program for both) and 2048 fresh samples.
+CHANCE = ChanceConstraint(0.1, draws=128, verification_samples=2048)
 
 
 def _strong(case):
@@ -112,7 +113,7 @@ def test_robust_design_needs_a_margin_over_the_nominal_minimum(design):
 def test_cli_json_and_trade(design, capsys, tmp_path):
     path = tmp_path / "strong.toml"
     dj.save_case(_strong(DISPERSED), path)
-    args = ["--failure-probability", "0.1", "--draws", "64"]
+    args = ["--failure-probability", "0.1", "--draws", str(CHANCE.draws)]
     args += ["--verification-samples", "2048", "--json"]
     assert main(["optimize", str(path), "--system", "mortar", *args]) == 0
     out = json.loads(capsys.readouterr().out)
