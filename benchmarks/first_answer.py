@@ -14,7 +14,8 @@ after one run of the same command has filled it. Warm figures are medians of
 ``pip install aerosandbox``) answers ``deployjax minimum --system mortar``'s
 question by collocation; its answer must agree with deployjax's to 1e-6.
 
-Prints a table (measured, target, met?) and writes ``benchmarks/first_answer.json``.
+Prints a table (measured, target, met?) and writes ``benchmarks/first_answer.json``
+(a section left out keeps its figures from the file's previous run).
 Timings on a shared machine vary by tens of percent: compare figures of one run.
 """
 
@@ -400,7 +401,15 @@ def main() -> None:
     parser.add_argument("--output", type=Path, default=HERE / "first_answer.json")
     args = parser.parse_args()
     info = machine()
-    results: dict = {"machine": info}
+    # Sections left out keep the figures of the last run (with their own date).
+    previous = json.loads(args.output.read_text()) if args.output.exists() else {}
+    results: dict = {
+        name: previous[name]
+        for name in ("commands", "library", "peer", "suite")
+        if name in previous
+    }
+    results["machine"] = info
+    results["previous_machine"] = previous.get("machine")
     with tempfile.TemporaryDirectory(prefix="deployjax-bench-") as scratch:
         scratch = Path(scratch)
         if "commands" not in args.skip:

@@ -98,9 +98,10 @@ def _persistent_cache_hits() -> int:
     only, never written to the store.
     """
     global _listening
-    if not _listening:
-        jax.monitoring.register_event_listener(_on_monitoring_event)
-        _listening = True
+    with _lock:
+        if not _listening:
+            jax.monitoring.register_event_listener(_on_monitoring_event)
+            _listening = True
     return getattr(_compile_thread, "hits", 0)
 
 
