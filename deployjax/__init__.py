@@ -85,8 +85,6 @@ from ._relations import mortar_reaction_load as mortar_reaction_load
 from ._relations import rocket_weight as rocket_weight
 from ._resistance import unfurling_resistance as unfurling_resistance
 from ._sensitivity import sensitivities as sensitivities
-from ._simulate import FORWARD_MODE as FORWARD_MODE
-from ._simulate import REVERSE_MODE as REVERSE_MODE
 from ._simulate import DeploymentResult as DeploymentResult
 from ._simulate import Samples as Samples
 from ._simulate import Series as Series
@@ -114,3 +112,14 @@ from ._weights import system_weight as system_weight
 from ._weights import system_weight_extrapolating as system_weight_extrapolating
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # The diffrax adjoints FORWARD_MODE and REVERSE_MODE are made when first asked
+    # for (deployjax._simulate): a process that only loads stored programs never
+    # imports diffrax.
+    if name in ("FORWARD_MODE", "REVERSE_MODE"):
+        from . import _simulate
+
+        return getattr(_simulate, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -22,11 +22,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from ._case import Case
 from ._dynamics import GroundTestDynamics
-from ._simulate import FORWARD_MODE, DeploymentResult, simulate, simulate_case
+from ._simulate import DeploymentResult, simulate, simulate_case
 from ._store import stored_jit
 from ._systems import Drogue, Rocket
 
@@ -309,6 +308,8 @@ class _Data(eqx.Module):
 def _model(case, indices, data: _Data, physical):
     n = len(indices)
     fitted = _with_parameters(case, indices, physical[:n], physical[n:])
+    from ._simulate import FORWARD_MODE
+
     result = simulate_case(
         fitted,
         save_series=False,
@@ -329,6 +330,8 @@ def _residuals(case, indices, data: _Data, physical, weights):
 
 @stored_jit(name="deployjax.fit_solve")
 def _solve(case, indices, data, start, weights, solver, max_steps):
+    import optimistix as optx
+
     solution = optx.least_squares(
         lambda u, w: _residuals(case, indices, data, jnp.exp(u), w),
         solver,
@@ -379,6 +382,8 @@ def fit_resistance(
     )
     indices = tuple(indices)
     floors = jnp.asarray([_FRICTION_FLOOR] * n + [_PRESSURE_PARAMETER_FLOOR] * n)
+    import optimistix as optx
+
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
 
     start_physical = jnp.concatenate(

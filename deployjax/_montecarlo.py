@@ -23,7 +23,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._case import Case
 from ._paths import get_parameter, set_parameters
-from ._simulate import FORWARD_MODE, canonical_case, simulate_case
+from ._simulate import canonical_case, simulate_case
 from ._status import STATUS_NAMES, Status
 from ._store import stored_jit
 
@@ -450,6 +450,8 @@ def _smooth_failure(result, case, smoothing):
 def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing, modes):
     """Weighted sums of the smoothed indicators of ``modes`` (indices into
     :data:`FAILURE_MODES`) over a chunk, as a function of x."""
+
+    from ._simulate import FORWARD_MODE
 
     def total(x):
         changed = set_parameters(case, {p: x[i] for i, p in enumerate(paths)})

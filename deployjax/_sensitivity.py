@@ -6,7 +6,7 @@ import numpy as np
 
 from ._case import Case
 from ._paths import get_parameter, parameter_paths, set_parameters
-from ._simulate import FORWARD_MODE, canonical_case, simulate_case
+from ._simulate import canonical_case, simulate_case
 from ._store import StoredFunction
 
 #: Parameters whose derivatives are not reported: requirements, solver settings, the
@@ -37,6 +37,8 @@ def reported_paths(case: Case) -> tuple[str, ...]:
 
 
 def _jacobian(case: Case, paths: tuple[str, ...]):
+    from ._simulate import FORWARD_MODE
+
     def outputs(values):
         designed = set_parameters(case, dict(zip(paths, values, strict=True)))
         result = simulate_case(designed, save_series=False, adjoint=FORWARD_MODE)

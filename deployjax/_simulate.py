@@ -10,14 +10,14 @@ section's length or the rocket's total impulse are exact, not smeared.
 """
 
 import dataclasses
+import functools
+from typing import TYPE_CHECKING
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._bisection import EventBisection
 from ._case import Case
 from ._dynamics import (
     AbstractDynamics,
@@ -30,15 +30,35 @@ from ._dynamics import (
 from ._status import Status
 from ._store import StoredFunction
 from ._systems import Rocket
-from ._tracking import TensionMinimum, close, tracking_solver
 from ._types import Array, Float, FloatScalar, IntScalar
+
+if TYPE_CHECKING:
+    import diffrax
+
+    from ._tracking import TensionMinimum
 
 #: The default dynamics: deployment in flight, eqs. (1)-(2).
 FLIGHT = FlightDynamics()
-#: The default adjoint: reverse-mode differentiation (``jax.grad``).
-REVERSE_MODE = diffrax.RecursiveCheckpointAdjoint()
-#: Forward-mode differentiation (``jax.jvp``, ``jax.jacfwd``, Gauss-Newton fits).
-FORWARD_MODE = diffrax.ForwardMode()
+
+
+@functools.cache
+def _adjoints() -> dict:
+    import diffrax
+
+    return {
+        #: The default adjoint: reverse-mode differentiation (``jax.grad``).
+        "REVERSE_MODE": diffrax.RecursiveCheckpointAdjoint(),
+        #: Forward-mode differentiation (``jax.jvp``, ``jax.jacfwd``, fits).
+        "FORWARD_MODE": diffrax.ForwardMode(),
+    }
+
+
+def __getattr__(name: str):
+    # FORWARD_MODE and REVERSE_MODE (diffrax adjoints) are made when first asked
+    # for: importing diffrax (0.2 s) is left to the processes that trace.
+    if name in ("FORWARD_MODE", "REVERSE_MODE"):
+        return _adjoints()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class Series(eqx.Module):
@@ -210,7 +230,7 @@ def _runge_kutta(state, t0, t1, args, substeps: int = 4):
     return jax.lax.fori_loop(0, substeps, body, state)
 
 
-def _refine_minimum(args, minimum: TensionMinimum):
+def _refine_minimum(args, minimum: "TensionMinimum"):
     """Polish an interior minimum of T_V found by the tracker (:mod:`._tracking`).
 
     The cubic's estimate t* of the minimum's time is kept fixed (no gradient flows
@@ -261,7 +281,7 @@ def simulate_case(
     save_series: bool = True,
     dynamics: AbstractDynamics = FLIGHT,
     sample_times: Float[Array, " samples"] | None = None,
-    adjoint: diffrax.AbstractAdjoint = REVERSE_MODE,
+    adjoint: "diffrax.AbstractAdjoint | None" = None,
 ) -> DeploymentResult:
     """Simulate the deployment of ``case`` with its ``deployment.system``.
 
@@ -272,15 +292,22 @@ def simulate_case(
             :class:`GroundTestDynamics` (the vertical ground test, eq. C1).
         sample_times: optional increasing times (s) at which to report the state
             (``result.samples``), interpolated between solver steps (cubic Hermite).
-        adjoint: how diffrax differentiates the solve. The default supports reverse
-            mode (``jax.grad``); ``diffrax.ForwardMode()`` supports forward mode
-            (``jax.jvp``, ``jax.jacfwd``), which least-squares fits and root finding
-            through the simulation need.
+        adjoint: how diffrax differentiates the solve. The default (``None``,
+            :data:`REVERSE_MODE`) supports reverse mode (``jax.grad``);
+            :data:`FORWARD_MODE` (``diffrax.ForwardMode()``) supports forward mode
+            (``jax.jvp``, ``jax.jacfwd``), which every derivative deployjax and
+            optimize compute use.
 
     Not jitted: :func:`simulate` is the jitted entry point. Differentiable with
-    respect to every array leaf of ``case`` (reverse mode), vmappable over stacked
-    cases.
+    respect to every array leaf of ``case``, vmappable over stacked cases.
     """
+    import diffrax
+
+    from ._bisection import EventBisection
+    from ._tracking import close, tracking_solver
+
+    if adjoint is None:
+        adjoint = _adjoints()["REVERSE_MODE"]
     system = case.system
     settings = case.simulation
     n_sections = len(case.parachute.sections)
@@ -509,7 +536,7 @@ def simulate(
     save_series: bool = True,
     dynamics: AbstractDynamics = FLIGHT,
     sample_times: Float[Array, " samples"] | None = None,
-    adjoint: diffrax.AbstractAdjoint = REVERSE_MODE,
+    adjoint: "diffrax.AbstractAdjoint | None" = None,
 ) -> DeploymentResult:
     """Simulate the deployment of ``case`` (jitted :func:`simulate_case`).
 

@@ -1,13 +1,10 @@
 """The design constraints of a deployment system, as margins (>= 0: satisfied)."""
 
-import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from deployjax import (
-    FORWARD_MODE,
-    REVERSE_MODE,
     Case,
     DeploymentResult,
     Status,
@@ -54,9 +51,7 @@ def margins_from_result(case: Case, result: DeploymentResult) -> dict[str, jax.A
     }
 
 
-def constraint_margins(
-    case: Case, *, adjoint: diffrax.AbstractAdjoint = REVERSE_MODE
-) -> dict[str, jax.Array]:
+def constraint_margins(case: Case, *, adjoint=None) -> dict[str, jax.Array]:
     """Margins of the case's ``[constraints]`` for its ``deployment.system``.
 
     Each margin is >= 0 when its constraint holds, and continuous in the design
@@ -74,7 +69,8 @@ def constraint_margins(
       on the vehicle, eq. (9) (N).
 
     Not jitted (see :func:`exact_margins`); ``adjoint`` as for
-    :func:`deployjax.simulate_case` (``deployjax.FORWARD_MODE`` for ``jax.jacfwd``).
+    :func:`deployjax.simulate_case` (default reverse mode; ``deployjax.FORWARD_MODE``
+    for ``jax.jacfwd``).
     """
     result = simulate_case(case, save_series=False, adjoint=adjoint)
     return margins_from_result(case, result)
@@ -90,6 +86,8 @@ def exact_margins(case: Case) -> dict[str, float]:
 
 @stored_jit(name="optimize.margin_jacobian")
 def _margin_jacobian(case: Case, paths: tuple[str, ...]):
+    from deployjax import FORWARD_MODE
+
     def margins(values):
         designed = set_parameters(case, dict(zip(paths, values, strict=True)))
         out = constraint_margins(designed, adjoint=FORWARD_MODE)

@@ -41,12 +41,12 @@ against it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Mapping
 
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from deployjax import (
     Case,
@@ -70,14 +70,19 @@ _ACTIVE = 1e-4
 _MAX_OUTER = 60
 
 
-#: optax's L-BFGS preconditioner (the search direction of the inner problems).
-_LBFGS = optax.scale_by_lbfgs(memory_size=8)
+@functools.cache
+def _lbfgs():
+    """optax's L-BFGS preconditioner (the search direction of the inner problems);
+    optax is imported when the first design is optimized."""
+    import optax
+
+    return optax.scale_by_lbfgs(memory_size=8)
 
 
 @stored_jit(name="optimize.lbfgs_direction")
 def _lbfgs_direction(gradient, state, z):
     """The L-BFGS preconditioned gradient at z, and the updated memory."""
-    return _LBFGS.update(gradient, state, z)
+    return _lbfgs().update(gradient, state, z)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -392,7 +397,7 @@ def _solve(
         # Inner problem: projected L-BFGS (optax) with Armijo backtracking.
         start_of_inner = np.array(z)
         value, gradient = lagrangian(f, g, df, dg)
-        state = _LBFGS.init(jnp.asarray(z))
+        state = _lbfgs().init(jnp.asarray(z))
         for _ in range(max_iterations):
             projected = z - np.clip(z - gradient, 0.0, 1.0)
             if (
@@ -405,7 +410,7 @@ def _solve(
             )
             direction = -np.asarray(direction)
             if gradient @ direction >= 0:  # not a descent direction: restart
-                direction, new_state = -gradient, _LBFGS.init(jnp.asarray(z))
+                direction, new_state = -gradient, _lbfgs().init(jnp.asarray(z))
             size = np.max(np.abs(direction))
             if size > max_step:
                 direction *= max_step / size

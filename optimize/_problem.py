@@ -9,7 +9,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from deployjax import (
-    FORWARD_MODE,
     STANDARD_GRAVITY,
     Case,
     DesignVariable,
@@ -49,6 +48,7 @@ def _design_coordinates(values, lows, highs, log):
 def _evaluate(z, case, lows, highs, paths, log):
     """(objective and margins, their Jacobian in z, the run's status, min T_V and
     deployment time), by forward mode."""
+    from deployjax import FORWARD_MODE
 
     def outputs(z):
         values = _design_values(z, lows, highs, log)
