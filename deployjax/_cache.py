@@ -1,8 +1,9 @@
 """Where compiled programs are kept between processes.
 
 Two stores share one directory: JAX's persistent compilation cache (compiled XLA
-executables: a new process skips compiling) and, in its ``exported/`` folder,
-deployjax's traced programs (:mod:`._store`: a new process skips tracing). The
+executables of plain jits: a new process skips compiling them) and, in its
+``exported/`` folder, deployjax's stored functions (:mod:`._store`: their compiled
+executables, so that a new process skips tracing and compiling). The
 directory is ``$DEPLOYJAX_CACHE_DIR``, else ``$XDG_CACHE_HOME/deployjax/jax``, else
 ``~/.cache/deployjax/jax``. Set ``DEPLOYJAX_NO_CACHE=1`` to turn both off.
 
