@@ -9,6 +9,9 @@ from pathlib import Path
 from ._systems import SYSTEMS
 
 _EXIT_BAD_INPUT = 2
+#: Exit status when the run exists but the asked-for answer does not (e.g.
+#: derivatives of a run whose solver failed); the output says why.
+_EXIT_NO_RESULT = 1
 
 
 class _BadInput(Exception):
@@ -75,6 +78,20 @@ def _result_json(result) -> dict:
     }
 
 
+def _status_line(result) -> str:
+    """``status: NAME`` with what it means when the run did not reach full stretch
+    (and, for a run that ended at t = 0, that the values are those at the start)."""
+    from ._status import Status, status_name
+
+    name = status_name(result.status)
+    line = f"status:               {name}"
+    if name != "full_stretch":
+        line += f" ({Status[result.status]})"
+        if float(result.deployment_time) == 0.0:
+            line += "; the run ended at t = 0, the values are those at the start"
+    return line
+
+
 def _cmd_simulate(args) -> int:
     _check_writable(args.plot, "--plot")
     case = _load(args)
@@ -91,7 +108,7 @@ def _cmd_simulate(args) -> int:
         return 0
     print(f"case:                 {case.name}")
     print(f"system:               {case.deployment.system}")
-    print(f"status:               {out['status']}")
+    print(_status_line(result))
     print(f"deployment time:      {out['deployment_time']:.6f} s")
     print(f"deployed length:      {out['deployed_length']:.4f} m")
     print(f"rate at end:          {out['rate_at_end']:.4f} m/s")
@@ -188,25 +205,71 @@ def _cmd_montecarlo(args) -> int:
 
 def _cmd_sensitivities(args) -> int:
     case = _load(args)
+    import math
+
     from ._sensitivity import (
         SENSITIVITY_OUTPUTS,
         normalized_sensitivities,
         result_jacobian,
     )
+    from ._status import STATUS_NAMES
 
-    outputs, jacobian, _ = result_jacobian(case)
-    derivatives = {name: jacobian[name] for name in SENSITIVITY_OUTPUTS}
-    if args.json:
-        print(json.dumps(derivatives, allow_nan=False))
-        return 0
+    outputs, jacobian, code = result_jacobian(case)
+    status = STATUS_NAMES[code]
     values = {name: outputs[name] for name in SENSITIVITY_OUTPUTS}
-    normalized = normalized_sensitivities(case, derivatives, values)
-    print(f"case: {case.name}   system: {case.deployment.system}")
+    derivatives = {name: jacobian[name] for name in SENSITIVITY_OUTPUTS}
+    # Derivatives of a run that failed or never moved describe nothing.
+    reason = None
+    if status == "solver_failure":
+        reason = "the ODE solver failed, so the run's results have no derivatives"
+    elif outputs["deployment_time"] == 0.0:
+        reason = "the run ended at t = 0 (the pack never moved): no derivatives"
+    undefined = sorted(
+        {
+            p
+            for by_path in derivatives.values()
+            for p, d in by_path.items()
+            if not math.isfinite(d)
+        }
+    )
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "status": status,
+                    "values": {k: _json_number(v) for k, v in values.items()},
+                    "sensitivities": None
+                    if reason
+                    else {
+                        name: {p: _json_number(d) for p, d in by_path.items()}
+                        for name, by_path in derivatives.items()
+                    },
+                    "reason": reason,
+                },
+                allow_nan=False,
+            )
+        )
+        return _EXIT_NO_RESULT if reason else 0
+    print(f"case: {case.name}   system: {case.deployment.system}   status: {status}")
     print("values: " + ", ".join(f"{k} = {v:.6g}" for k, v in values.items()))
+    if reason:
+        print(f"no sensitivities: {reason}")
+        return _EXIT_NO_RESULT
+    if undefined:
+        print(
+            "undefined (the event's derivative does not exist, e.g. a grazing "
+            "full stretch): " + ", ".join(undefined)
+        )
+    normalized = normalized_sensitivities(case, derivatives, values)
     print("normalized sensitivity (p/f) df/dp, largest first; raw df/dp in brackets")
     paths = sorted(
         derivatives[SENSITIVITY_OUTPUTS[0]],
-        key=lambda path: -max(abs(normalized[n][path]) for n in SENSITIVITY_OUTPUTS),
+        key=lambda path: (
+            -max(
+                abs(normalized[n][path]) if math.isfinite(normalized[n][path]) else 0.0
+                for n in SENSITIVITY_OUTPUTS
+            )
+        ),
     )
     width = max(len(path) for path in paths)
     header = f"{'parameter':<{width}}" + "".join(
@@ -220,6 +283,14 @@ def _cmd_sensitivities(args) -> int:
         )
         print(f"{path:<{width}}{cells}")
     return 0
+
+
+def _json_number(value: float) -> float | None:
+    """A float for JSON: null where it is not finite (a value that does not
+    exist)."""
+    import math
+
+    return value if math.isfinite(value) else None
 
 
 #: flight-velocity's options: (option, attribute, what it is, unit, zero allowed).
@@ -348,7 +419,7 @@ def _cmd_ground_test(args) -> int:
         return 0
     print(f"case:                 {case.name}")
     print(f"ground test with:     {case.deployment.system}")
-    print(f"status:               {out['status']}")
+    print(_status_line(result))
     print(f"deployment time:      {out['deployment_time']:.6f} s")
     print(f"deployed length:      {out['deployed_length']:.4f} m")
     print(f"rate at end:          {out['rate_at_end']:.4f} m/s")

@@ -38,7 +38,9 @@ def plot_deployment(
         (history["tension"], "Line tension at vehicle $T_V$ (N)"),
     ]
     for ax, (values, label) in zip(axes, panels, strict=True):
-        ax.plot(t, values, color="tab:blue", lw=1.8)
+        ax.plot(
+            t, values, color="tab:blue", lw=1.8, marker="o" if len(t) == 1 else None
+        )
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
         ax.axvline(end_time, color="tab:red", ls="--", lw=1.0)

@@ -137,10 +137,14 @@ class DeploymentResult(eqx.Module):
         ``tension``. At a section jump both sides appear, at the same time. With
         ``points_per_step > 1`` each solver step is filled in by cubic Hermite
         interpolation (values and time derivatives at both ends, fourth-order
-        accurate), for smooth plots; ``1`` gives the solver's own points.
+        accurate), for smooth plots; ``1`` gives the solver's own points. A run that
+        ended before its first step (a stall at t = 0, or a solver failure in the
+        first segment) has one point: where it ended.
         """
         if self.series is None:
             raise ValueError("this result was computed with save_series=False")
+        if not np.asarray(self.series.valid).any():
+            return self._end_point()
         series = jax.tree.map(np.asarray, self.series)
         columns = ("x", "rate", "vehicle_velocity", "altitude")
         pieces: list[dict[str, np.ndarray]] = []
@@ -163,6 +167,21 @@ class DeploymentResult(eqx.Module):
         return {
             key: np.concatenate([p[key] for p in pieces])
             for key in ("t", *columns, "tension")
+        }
+
+    def _end_point(self) -> dict[str, np.ndarray]:
+        """The history of a run that took no step: its state at the end (which is
+        its start), and the tension there, the minimum over that one point."""
+        point = {
+            "t": self.deployment_time,
+            "x": self.deployed_length,
+            "rate": self.rate_at_end,
+            "vehicle_velocity": self.vehicle_velocity_at_end,
+            "altitude": self.altitude_at_end,
+            "tension": self.min_tension,
+        }
+        return {
+            key: np.asarray(value, float).reshape(1) for key, value in point.items()
         }
 
 

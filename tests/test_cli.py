@@ -96,7 +96,16 @@ def test_simulate_text_and_plot(tmp_path, capsys):
 
 def test_sensitivities_json(capsys):
     assert main(["sensitivities", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
+    everything = json.loads(capsys.readouterr().out)
+    assert set(everything) == {"status", "values", "sensitivities", "reason"}
+    assert everything["status"] == "full_stretch" and everything["reason"] is None
+    result = simulate(default_case())
+    assert everything["values"] == {
+        "deployment_time": float(result.deployment_time),
+        "rate_at_end": float(result.rate_at_end),
+        "min_tension": float(result.min_tension),
+    }
+    out = everything["sensitivities"]
     assert set(out) == {"deployment_time", "rate_at_end", "min_tension"}
     paths = set(out["deployment_time"])
     assert {
@@ -162,3 +171,61 @@ def test_missing_file_and_bad_options_exit_2(tmp_path):
     done = _run("simulate", "--plot", str(tmp_path / "no" / "dir" / "f.png"))
     assert done.returncode == 2 and "--plot" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def _case_file(tmp_path, *replacements) -> str:
+    from deployjax import default_case_text
+
+    text = default_case_text()
+    for old, new in replacements:
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = tmp_path / "case.toml"
+    path.write_text(text)
+    return str(path)
+
+
+#: Runs that end without a step: a rocket too weak to move the pack (a stall at
+#: t = 0) and a solver that runs out of steps in the first segment.
+ENDED_AT_START = {
+    "stall": (
+        ('system = "mortar"', 'system = "rocket"'),
+        ("thrust = 3000.0", "thrust = 10.0"),
+    ),
+    "solver_failure": (("[simulation]", "[simulation]\nmax_steps = 3"),),
+}
+
+
+@pytest.mark.parametrize("status", sorted(ENDED_AT_START))
+def test_runs_that_end_at_the_start_are_results(tmp_path, status):
+    path = _case_file(tmp_path, *ENDED_AT_START[status])
+    case_before = open(path).read()
+    done = _run("simulate", path, "--json", "--plot", str(tmp_path / "run.png"))
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    out = json.loads(done.stdout)
+    assert out["status"] == status and out["deployment_time"] == 0.0
+    # The history is the one point where the run ended (its start).
+    assert out["series"]["t"] == [0.0] and out["series"]["x"] == [0.0]
+    assert out["series"]["tension"] == [out["min_tension"]]
+    assert (tmp_path / "run.png").stat().st_size > 10_000
+    text = _run("simulate", path)
+    assert text.returncode == 0 and f"status:               {status} (" in text.stdout
+    assert "the run ended at t = 0" in text.stdout
+    # No derivatives of a run that never moved or whose solver failed: the
+    # status and the reason instead, exit 1.
+    done = _run("sensitivities", path, "--json")
+    assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
+    out = json.loads(done.stdout)
+    assert out["status"] == status and out["sensitivities"] is None
+    assert out["reason"]
+    text = _run("sensitivities", path)
+    assert text.returncode == 1 and "no sensitivities:" in text.stdout
+    assert open(path).read() == case_before
+
+
+def test_ground_test_that_ends_at_the_start_is_a_result(tmp_path):
+    path = _case_file(tmp_path, *ENDED_AT_START["stall"])
+    done = _run("ground-test", path, "--json")
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    out = json.loads(done.stdout)
+    assert out["status"] == "stall" and out["series"]["t"] == [0.0]
