@@ -4,7 +4,6 @@ import argparse
 import json
 import os
 import sys
-from pathlib import Path
 
 from ._systems import SYSTEMS
 
@@ -48,12 +47,36 @@ def _load_ground_test(args):
     return case
 
 
-def _check_writable(path: str | None, option: str) -> None:
-    if path is None:
-        return
-    parent = Path(path).resolve().parent
-    if not parent.is_dir():
-        raise _BadInput(f"{option}: directory {str(parent)!r} does not exist")
+def _check_outputs(files, *, inputs=(), plots=(), directories=()) -> None:
+    """The command's output options checked before any work (:mod:`._outputs`):
+    a problem is a one-line error, exit 2."""
+    from ._outputs import OutputError, check_outputs
+
+    try:
+        check_outputs(files, inputs=inputs, plots=plots, directories=directories)
+    except OutputError as error:
+        raise _BadInput(str(error)) from None
+
+
+def _write_outputs(command: str, writers) -> int:
+    """Write the outputs after the result was printed: ``writers`` is a list of
+    (option, path, function); a write that fails anyway (the disk filled up, a
+    permission changed) is one line on stderr and exit status 1, the others are
+    still written."""
+    status = 0
+    for option, path, write in writers:
+        if path is None:
+            continue
+        try:
+            write(path)
+        except OSError as error:
+            reason = error.strerror or str(error)
+            print(
+                f"deployjax {command}: error: {option}: could not write {path!r}: {reason}",
+                file=sys.stderr,
+            )
+            status = _EXIT_NO_RESULT
+    return status
 
 
 def _result_json(result) -> dict:
@@ -93,19 +116,22 @@ def _status_line(result) -> str:
 
 
 def _cmd_simulate(args) -> int:
-    _check_writable(args.plot, "--plot")
+    _check_outputs({"--plot": args.plot}, inputs=[args.case], plots=["--plot"])
     case = _load(args)
     from ._simulate import simulate
 
     result = simulate(case)
     out = _result_json(result)
-    if args.plot:
+
+    def plot(path):
         from ._plot import plot_deployment
 
-        plot_deployment(result, case, args.plot)
+        plot_deployment(result, case, path)
+
+    writers = [("--plot", args.plot, plot)]
     if args.json:
-        print(json.dumps(out, allow_nan=False))
-        return 0
+        print(json.dumps(out, allow_nan=False), flush=True)
+        return _write_outputs(args.command, writers)
     print(f"case:                 {case.name}")
     print(f"system:               {case.deployment.system}")
     print(_status_line(result))
@@ -120,14 +146,19 @@ def _cmd_simulate(args) -> int:
     required = float(case.constraints.min_tension)
     if out["min_tension"] < required:
         print(f"  lines go slack: minimum tension is below {required:g} N")
-    if args.plot:
+    sys.stdout.flush()
+    status = _write_outputs(args.command, writers)
+    if args.plot and status == 0:
         print(f"plot written to {args.plot}")
-    return 0
+    return status
 
 
 def _cmd_montecarlo(args) -> int:
-    _check_writable(args.plot, "--plot")
-    _check_writable(args.samples, "--samples")
+    _check_outputs(
+        {"--plot": args.plot, "--samples": args.samples},
+        inputs=[args.case],
+        plots=["--plot"],
+    )
     if args.n < 1:
         raise _BadInput(f"-n: must be >= 1, got {args.n}")
     if args.chunk_size < 1:
@@ -165,16 +196,20 @@ def _cmd_montecarlo(args) -> int:
 
     if jax.process_index() != 0:
         return 0  # under jax.distributed, process 0 reports the combined result
-    if args.samples:
-        result.write_csv(args.samples)
-    if args.plot:
+
+    def plot(path):
         from ._plot import plot_monte_carlo
 
-        plot_monte_carlo(result, args.plot)
+        plot_monte_carlo(result, path)
+
+    writers = [
+        ("--samples", args.samples, result.write_csv),
+        ("--plot", args.plot, plot),
+    ]
     out = result.to_json()
     if args.json:
-        print(json.dumps(out, allow_nan=False))
-        return 0
+        print(json.dumps(out, allow_nan=False), flush=True)
+        return _write_outputs(args.command, writers)
     print(f"case:      {case.name}")
     print(
         f"system:    {result.system}   samples: {result.samples}   seed: {result.seed}"
@@ -200,7 +235,12 @@ def _cmd_montecarlo(args) -> int:
         f"wall time {result.wall_time:.1f} s, of which compiling or loading the "
         f"simulation {result.compile_time:.1f} s"
     )
-    return 0
+    sys.stdout.flush()
+    status = _write_outputs(args.command, writers)
+    for option, path in (("samples", args.samples), ("plot", args.plot)):
+        if path and status == 0:
+            print(f"{option} written to {path}")
+    return status
 
 
 def _cmd_sensitivities(args) -> int:
@@ -387,11 +427,26 @@ def _cmd_flight_velocity(args) -> int:
     return 0
 
 
+#: Highest --sample-rate of ground-test (Hz): a 20 s record is then 2 million
+#: points (the sampled simulation holds a few hundred bytes per point).
+_MAX_SAMPLE_RATE = 1e5
+
+
 def _cmd_ground_test(args) -> int:
-    _check_writable(args.plot, "--plot")
-    _check_writable(args.csv, "--csv")
-    if not args.sample_rate > 0:
-        raise _BadInput(f"--sample-rate: must be > 0, got {args.sample_rate!r}")
+    _check_outputs(
+        {"--plot": args.plot, "--csv": args.csv},
+        inputs=[args.case],
+        plots=["--plot"],
+    )
+    import math
+
+    if not (
+        math.isfinite(args.sample_rate) and 0 < args.sample_rate <= _MAX_SAMPLE_RATE
+    ):
+        raise _BadInput(
+            f"--sample-rate: must be > 0 and <= {_MAX_SAMPLE_RATE:g} Hz, "
+            f"got {args.sample_rate!r}"
+        )
     case = _load_ground_test(args)
     import numpy as np
 
@@ -400,23 +455,31 @@ def _cmd_ground_test(args) -> int:
 
     result = simulate_ground_test(case)
     out = _result_json(result)
+    writers = []
     if args.csv:
         end = float(result.deployment_time)
         times = np.arange(0.0, end, 1.0 / args.sample_rate)
         sampled = simulate_ground_test(case, sample_times=times).samples.state
-        write_measurements(args.csv, times, sampled[:, 0], sampled[:, 1])
-    if args.plot:
+        writers.append(
+            (
+                "--csv",
+                args.csv,
+                lambda path: write_measurements(
+                    path, times, sampled[:, 0], sampled[:, 1]
+                ),
+            )
+        )
+
+    def plot(path):
         from ._plot import plot_deployment
 
-        plot_deployment(
-            result,
-            case,
-            args.plot,
-            title=f"{case.name} - vertical ground test (eq. C1)",
-        )
+        title = f"{case.name} - vertical ground test (eq. C1)"
+        plot_deployment(result, case, path, title=title)
+
+    writers.append(("--plot", args.plot, plot))
     if args.json:
-        print(json.dumps(out, allow_nan=False))
-        return 0
+        print(json.dumps(out, allow_nan=False), flush=True)
+        return _write_outputs(args.command, writers)
     print(f"case:                 {case.name}")
     print(f"ground test with:     {case.deployment.system}")
     print(_status_line(result))
@@ -427,14 +490,20 @@ def _cmd_ground_test(args) -> int:
         f"minimum line tension: {out['min_tension']:.3f} N at t = "
         f"{out['min_tension_time']:.6f} s"
     )
+    sys.stdout.flush()
+    status = _write_outputs(args.command, writers)
     for option, path in (("csv", args.csv), ("plot", args.plot)):
-        if path:
+        if path and status == 0:
             print(f"{option} written to {path}")
-    return 0
+    return status
 
 
 def _cmd_fit(args) -> int:
-    _check_writable(args.plot, "--plot")
+    _check_outputs(
+        {"--plot": args.plot},
+        inputs=[args.case, args.measurements],
+        plots=["--plot"],
+    )
     case = _load_ground_test(args)
     from ._measurements import MeasurementError, read_measurements
 
@@ -445,13 +514,16 @@ def _cmd_fit(args) -> int:
     from ._groundtest import fit_resistance
 
     fit = fit_resistance(case, data["t"], data["x"], data.get("rate"))
-    if args.plot:
+
+    def plot(path):
         from ._plot import plot_fit
 
-        plot_fit(fit, data["t"], data["x"], args.plot, rate=data.get("rate"))
+        plot_fit(fit, data["t"], data["x"], path, rate=data.get("rate"))
+
+    writers = [("--plot", args.plot, plot)]
     if args.json:
-        print(json.dumps(fit.to_json(), allow_nan=False))
-        return 0
+        print(json.dumps(fit.to_json(), allow_nan=False), flush=True)
+        return _write_outputs(args.command, writers)
     print(
         f"case: {case.name}   measurements: {args.measurements} ({fit.points} points)"
     )
@@ -467,9 +539,11 @@ def _cmd_fit(args) -> int:
         print(f"rate residual RMS:     {fit.rate_residual_rms:.4g} m/s")
     if not fit.converged:
         print(f"warning: the fit did not converge in {fit.iterations} iterations")
-    if args.plot:
+    sys.stdout.flush()
+    status = _write_outputs(args.command, writers)
+    if args.plot and status == 0:
         print(f"plot written to {args.plot}")
-    return 0
+    return status
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -663,12 +737,18 @@ class PluginContext:
     """What a plugin's ``register(commands, context)`` gets from the command line:
     ``add_case_arguments(parser)`` adds ``CASE``, ``--system`` and ``--json``;
     ``load_case(args)`` loads the case those name (a bad case exits 2);
-    ``BadInput`` is the exception to raise for a one-line user error (exit 2)."""
+    ``BadInput`` is the exception to raise for a one-line user error (exit 2);
+    ``check_outputs(files, inputs=..., plots=..., directories=...)`` checks output
+    options before the work (a problem exits 2) and ``write_outputs(command,
+    writers)`` writes them after the result is printed (a failure is one line and
+    exit 1)."""
 
     def __init__(self, add_case_arguments):
         self.add_case_arguments = add_case_arguments
         self.load_case = _load
         self.BadInput = _BadInput
+        self.check_outputs = _check_outputs
+        self.write_outputs = _write_outputs
 
 
 def _add_plugin_commands(commands, add_case_arguments) -> None:

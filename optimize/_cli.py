@@ -145,6 +145,7 @@ def _print_robust(robust) -> None:
 
 
 def _cmd_optimize(args, context) -> int:
+    context.check_outputs({"--plot": args.plot}, inputs=[args.case], plots=["--plot"])
     case = _load(args, context)
     from ._optimizer import optimize_design
 
@@ -162,18 +163,23 @@ def _cmd_optimize(args, context) -> int:
         raise context.BadInput(str(error)) from None
     finally:
         progress.close()
-    if args.plot:
+
+    def plot(path):
         from ._plot import plot_convergence
 
-        plot_convergence(design, args.plot)
+        plot_convergence(design, path)
+
+    writers = [("--plot", args.plot, plot)]
     if args.json:
-        print(json.dumps(_finite(design.to_json()), allow_nan=False))
-        return 0
+        print(json.dumps(_finite(design.to_json()), allow_nan=False), flush=True)
+        return context.write_outputs(args.command, writers)
     print(f"case:      {case.name}")
     _print_design(design)
-    if args.plot:
+    sys.stdout.flush()
+    status = context.write_outputs(args.command, writers)
+    if args.plot and status == 0:
         print(f"plot:      {args.plot}")
-    return 0
+    return status
 
 
 def _cmd_trade(args, context) -> int:
@@ -182,6 +188,9 @@ def _cmd_trade(args, context) -> int:
             "--sweep: not available with --failure-probability (sweeps are "
             "deterministic trade studies)"
         )
+    context.check_outputs(
+        {"--report": args.report}, inputs=[args.case], directories=["--report"]
+    )
     case = _load(args, context)
     from ._trade import sweep, trade_study
 
@@ -220,11 +229,16 @@ def _cmd_trade(args, context) -> int:
     out = study.to_json()
     if sweeps:
         out["sweeps"] = {s.name: s.to_json() for s in sweeps}
-    if args.report:
-        _write_report(Path(args.report), study, sweeps, out)
+    writers = [
+        (
+            "--report",
+            args.report,
+            lambda path: _write_report(Path(path), study, sweeps, out),
+        )
+    ]
     if args.json:
-        print(json.dumps(_finite(out), allow_nan=False))
-        return 0
+        print(json.dumps(_finite(out), allow_nan=False), flush=True)
+        return context.write_outputs(args.command, writers)
     print(f"case: {case.name}\n")
     print(study.table())
     print()
@@ -248,9 +262,11 @@ def _cmd_trade(args, context) -> int:
             print(
                 f"{value:>12.4g}  " + "  ".join(cells) + f"  {s.recommended[i] or '-'}"
             )
-    if args.report:
+    sys.stdout.flush()
+    status = context.write_outputs(args.command, writers)
+    if args.report and status == 0:
         print(f"\nreport: {args.report}/trade.md, trade.json and figures")
-    return 0
+    return status
 
 
 def _write_report(directory: Path, study, sweeps, out) -> None:

@@ -1,0 +1,102 @@
+"""Output options are checked before the work (exit 2, nothing written, no input
+replaced), and a write that still fails is reported after the result (exit 1)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from deployjax import default_case_text
+from deployjax._outputs import OutputError, check_outputs, plot_formats
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "deployjax", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=cwd,
+    )
+
+
+@pytest.fixture
+def files(tmp_path):
+    case = tmp_path / "case.toml"
+    case.write_text(default_case_text())
+    (tmp_path / "link.toml").symlink_to(case)
+    (tmp_path / "a_file").write_text("not a directory")
+    (tmp_path / "sub").mkdir()
+    # A ground test record, under a name a plot could have.
+    done = _run("ground-test", str(case), "--csv", str(tmp_path / "record.csv"))
+    assert done.returncode == 0, done.stderr
+    (tmp_path / "record.png").write_bytes((tmp_path / "record.csv").read_bytes())
+    return tmp_path
+
+
+#: (command line with {d} for the directory, expected message), each refused
+#: before any work: exit 2, nothing on stdout, nothing written.
+REFUSED = [
+    ("simulate --plot {d}/out.xyz", "cannot write a plot as 'xyz'"),
+    ("simulate --plot {d}/plot", "a file without a suffix"),
+    ("simulate --plot {d}/missing/p.png", "does not exist"),
+    ("simulate --plot {d}/sub", "is a directory, not a file"),
+    ("simulate {d}/case.toml --plot {d}/case.toml", "is an input of this command"),
+    ("ground-test {d}/case.toml --csv {d}/case.toml", "is an input of this command"),
+    ("ground-test {d}/case.toml --csv {d}/link.toml", "is an input of this command"),
+    ("ground-test {d}/case.toml --csv {d}/sub/../case.toml", "is an input"),
+    ("ground-test --csv {d}/x.png --plot {d}/x.png", "is also --plot's file"),
+    ("fit {d}/case.toml {d}/record.png --plot {d}/record.png", "is an input"),
+    ("montecarlo --samples {d}/sub --plot {d}/h.png", "is a directory, not a file"),
+    ("montecarlo --samples {d}/s.png --plot {d}/s.png", "is also --plot's file"),
+    ("optimize --plot {d}/c.unknown", "cannot write a plot"),
+    ("trade --report {d}/a_file", "exists and is not a directory"),
+    ("trade --report {d}/missing/report", "does not exist"),
+    ("ground-test --sample-rate 1e9", "--sample-rate: must be > 0 and <= 100000 Hz"),
+    ("ground-test --sample-rate -1", "--sample-rate"),
+]
+
+
+@pytest.mark.parametrize("command,message", REFUSED)
+def test_bad_outputs_are_refused_before_the_work(files, command, message):
+    before = {p.name: p.read_bytes() for p in files.iterdir() if p.is_file()}
+    done = _run(*command.format(d=files).split())
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert message in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1  # one line, no traceback
+    assert done.stdout == ""
+    after = {p.name: p.read_bytes() for p in files.iterdir() if p.is_file()}
+    assert after == before  # nothing replaced, nothing new
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_write_that_fails_after_the_work_keeps_the_result():
+    # /dev/full passes every check (it exists and is writable) and refuses data.
+    done = _run("ground-test", "--json", "--csv", "/dev/full")
+    assert done.returncode == 1, done.stderr
+    assert json.loads(done.stdout)["status"] == "full_stretch"  # the result first
+    assert done.stderr.strip().splitlines() == [
+        "deployjax ground-test: error: --csv: could not write '/dev/full': "
+        "No space left on device"
+    ]
+
+
+def test_check_outputs_in_python(tmp_path):
+    case = tmp_path / "case.toml"
+    case.write_text("x")
+    check_outputs({"--plot": str(tmp_path / "p.svg"), "--csv": None}, plots=["--plot"])
+    with pytest.raises(OutputError, match="--csv: .* is an input"):
+        check_outputs({"--csv": str(case)}, inputs=[str(case), None])
+    with pytest.raises(OutputError, match="--plot: .* is also --csv's file"):
+        check_outputs(
+            {"--csv": str(tmp_path / "o"), "--plot": str(tmp_path / "o")},
+            plots=["--plot"],
+        )
+    # The plot formats are matplotlib's own list.
+    assert {"png", "pdf", "svg"} <= set(plot_formats())
+    assert "csv" not in plot_formats()
