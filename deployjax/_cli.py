@@ -17,6 +17,28 @@ class _BadInput(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
+#: Largest seed (JAX's keys take 64-bit seeds).
+MAX_SEED = 2**63 - 1
+
+
+def integer_option(low: int, high: int):
+    """An argparse ``type``: an integer in [low, high]; another value is an error
+    naming the option (exit status 2)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected an integer, got {text!r}"
+            ) from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be in [{low}, {high}], got {value}")
+        return value
+
+    return parse
+
+
 def _load(args, builtin: str | None = None):
     from ._casefile import CaseError, default_case, load_case
 
@@ -159,15 +181,20 @@ def _cmd_montecarlo(args) -> int:
         inputs=[args.case],
         plots=["--plot"],
     )
-    if args.n < 1:
-        raise _BadInput(f"-n: must be >= 1, got {args.n}")
-    if args.chunk_size < 1:
-        raise _BadInput(f"--chunk-size: must be >= 1, got {args.chunk_size}")
     case = _load(args, builtin="dispersed.toml")
     if not case.dispersions:
         raise _BadInput(
             f"{args.case}: the case has no [[dispersions]] (see the built-in "
             "deployjax/cases/dispersed.toml, the default of this command)"
+        )
+    # Every sample's values and results are kept for exact quantiles (twice, while
+    # they are gathered): refuse a run whose results cannot fit in this machine.
+    needed = 2 * 8 * (len(case.dispersions) + 4) * args.n
+    memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if needed > 0.5 * memory:
+        raise _BadInput(
+            f"-n: {args.n} samples need about {needed / 2**30:.3g} GiB for their "
+            f"results, more than half of this machine's {memory / 2**30:.3g} GiB"
         )
     if args.processes != 1 and "DEPLOYJAX_COORDINATOR" not in os.environ:
         from ._distributed import cpu_shares, run_local_processes
@@ -404,13 +431,26 @@ def _option_number(option: str, text: str, allow_zero: bool) -> float:
 
 
 def _cmd_flight_velocity(args) -> int:
+    import math
+
     values = {
         attribute: _option_number(option, getattr(args, attribute), allow_zero)
         for option, attribute, _, _, allow_zero in _FLIGHT_VELOCITY_OPTIONS
     }
     from ._relations import flight_ejection_feasible, flight_ejection_velocity
 
-    if not bool(flight_ejection_feasible(**values)):
+    too_large = _BadInput(
+        "the options are too large: eq. (10) overflows (give the weights in N, "
+        "the pressures in Pa, the bore area in m^2 and the stroke in m)"
+    )
+    try:
+        feasible = bool(flight_ejection_feasible(**values))
+        velocity = float(flight_ejection_velocity(**values))
+    except (OverflowError, ZeroDivisionError):
+        raise too_large from None
+    if not math.isfinite(velocity):
+        raise too_large
+    if not feasible:
         print(
             f"deployjax {args.command}: infeasible: the mortar cannot eject the pack "
             "in flight (eq. 10: (Delta v)_G^2 + 2 [(p_inf)_G - (p_inf)_F] A_M L / "
@@ -419,7 +459,6 @@ def _cmd_flight_velocity(args) -> int:
             file=sys.stderr,
         )
         return _EXIT_INFEASIBLE
-    velocity = float(flight_ejection_velocity(**values))
     if args.json:
         print(json.dumps({"flight_ejection_velocity": velocity}, allow_nan=False))
     else:
@@ -704,13 +743,22 @@ def _parser() -> argparse.ArgumentParser:
     )
     add_case_arguments(montecarlo)
     montecarlo.add_argument(
-        "-n", type=int, default=10000, help="samples (default 10000)"
+        "-n",
+        type=integer_option(1, 10**12),
+        default=10000,
+        help="samples (default 10000; refused if their results do not fit in memory)",
     )
     montecarlo.add_argument(
-        "--seed", type=int, default=0, help="random seed (default 0)"
+        "--seed",
+        type=integer_option(0, MAX_SEED),
+        default=0,
+        help="random seed, 0 to 2^63 - 1 (default 0)",
     )
     montecarlo.add_argument(
-        "--chunk-size", type=int, default=1024, help="samples per compiled batch"
+        "--chunk-size",
+        type=integer_option(1, 2**16),
+        default=1024,
+        help="samples per compiled batch, 1 to 65536 (default 1024)",
     )
     montecarlo.add_argument("--plot", metavar="FILE", help="write histograms")
     montecarlo.add_argument(
@@ -738,6 +786,8 @@ class PluginContext:
     ``add_case_arguments(parser)`` adds ``CASE``, ``--system`` and ``--json``;
     ``load_case(args)`` loads the case those name (a bad case exits 2);
     ``BadInput`` is the exception to raise for a one-line user error (exit 2);
+    ``integer_option(low, high)`` is an argparse type for a bounded integer and
+    ``max_seed`` the largest seed;
     ``check_outputs(files, inputs=..., plots=..., directories=...)`` checks output
     options before the work (a problem exits 2) and ``write_outputs(command,
     writers)`` writes them after the result is printed (a failure is one line and
@@ -747,6 +797,8 @@ class PluginContext:
         self.add_case_arguments = add_case_arguments
         self.load_case = _load
         self.BadInput = _BadInput
+        self.integer_option = integer_option
+        self.max_seed = MAX_SEED
         self.check_outputs = _check_outputs
         self.write_outputs = _write_outputs
 

@@ -6,17 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+from ._robust import MAX_DRAWS, MAX_VERIFICATION_SAMPLES
 
 
 def _probability(text: str) -> float:
@@ -337,16 +327,16 @@ def _cmd_minimum(args, context) -> int:
     return 0
 
 
-def _add_max_iterations(parser) -> None:
+def _add_max_iterations(parser, context) -> None:
     parser.add_argument(
         "--max-iterations",
-        type=_positive_int,
+        type=context.integer_option(1, 10**6),
         default=400,
         help="most optimizer iterations per system (default 400)",
     )
 
 
-def _add_robust(parser) -> None:
+def _add_robust(parser, context) -> None:
     group = parser.add_argument_group(
         "robust design",
         "with --failure-probability the constraints are the failure probability "
@@ -361,16 +351,20 @@ def _add_robust(parser) -> None:
     )
     group.add_argument(
         "--draws",
-        type=_positive_int,
+        type=context.integer_option(1, MAX_DRAWS),
         metavar="N",
-        help="fixed draws of the smoothed surrogate (default max(512, 10/P))",
+        help=f"fixed draws of the smoothed surrogate, at most {MAX_DRAWS} "
+        "(default max(512, 10/P))",
     )
     group.add_argument(
-        "--seed", type=int, default=0, help="seed of the draws (default 0)"
+        "--seed",
+        type=context.integer_option(0, context.max_seed),
+        default=0,
+        help="seed of the draws, 0 to 2^63 - 1 (default 0)",
     )
     group.add_argument(
         "--verification-samples",
-        type=_positive_int,
+        type=context.integer_option(1, MAX_VERIFICATION_SAMPLES),
         metavar="M",
         help="samples of the independent verification (default about 200/P)",
     )
@@ -398,8 +392,8 @@ def register(commands, context) -> None:
     optimize.add_argument(
         "--plot", metavar="FILE", help="write a convergence plot (PNG, PDF, SVG)"
     )
-    _add_max_iterations(optimize)
-    _add_robust(optimize)
+    _add_max_iterations(optimize, context)
+    _add_robust(optimize, context)
     optimize.set_defaults(func=lambda args: _cmd_optimize(args, context))
 
     trade = commands.add_parser(
@@ -424,8 +418,8 @@ def register(commands, context) -> None:
         choices=list(SWEEPS),
         help="also sweep a parameter (repeatable)",
     )
-    _add_max_iterations(trade)
-    _add_robust(trade)
+    _add_max_iterations(trade, context)
+    _add_robust(trade, context)
     trade.set_defaults(func=lambda args: _cmd_trade(args, context))
 
     minimum = commands.add_parser(
@@ -450,6 +444,9 @@ def register(commands, context) -> None:
     minimum.add_argument("--low", type=float, help="lower bound of the search")
     minimum.add_argument("--high", type=float, help="upper bound of the search")
     minimum.add_argument(
-        "--grid", type=int, default=24, help="grid points bracketing the answer"
+        "--grid",
+        type=context.integer_option(4, 10000),
+        default=24,
+        help="grid points bracketing the answer, 4 to 10000 (default 24)",
     )
     minimum.set_defaults(func=lambda args: _cmd_minimum(args, context))

@@ -33,6 +33,12 @@ ROBUST_CONSTRAINTS: tuple[str, ...] = ("failure_probability", "reaction_load")
 #: Floor of the smoothed probability under the logarithm.
 _TINY = 1e-300
 
+#: Most draws of the smoothed surrogate (about 40 s per evaluation on a 2-core
+#: CPU, and an optimization takes hundreds of evaluations).
+MAX_DRAWS = 2**20
+#: Most samples of the verification run (about 2.5 min at 70,000 samples/s).
+MAX_VERIFICATION_SAMPLES = 10**7
+
 #: Most re-optimizations with a tightened surrogate target after a verification
 #: that does not confirm the requirement.
 _MAX_CORRECTIONS = 3
@@ -82,6 +88,19 @@ class ChanceConstraint:
         if self.verification_samples is not None and self.verification_samples < 1:
             raise ValueError(
                 f"verification_samples must be >= 1, got {self.verification_samples}"
+            )
+        # Work sized by P: refuse what cannot finish (the defaults grow as 1/P).
+        if self.surrogate_draws > MAX_DRAWS:
+            raise ValueError(
+                f"draws: {self.surrogate_draws} surrogate draws (10/P for P = {p:g}) "
+                f"are more than {MAX_DRAWS} (about 40 s per evaluation each time); "
+                "ask for a larger failure probability or fewer draws"
+            )
+        if self.samples_to_verify > MAX_VERIFICATION_SAMPLES:
+            raise ValueError(
+                f"verification_samples: {self.samples_to_verify} samples (200/P for "
+                f"P = {p:g}) are more than {MAX_VERIFICATION_SAMPLES}; ask for a "
+                "larger failure probability or fewer samples"
             )
 
     @property

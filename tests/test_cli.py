@@ -229,3 +229,37 @@ def test_ground_test_that_ends_at_the_start_is_a_result(tmp_path):
     assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
     out = json.loads(done.stdout)
     assert out["status"] == "stall" and out["series"]["t"] == [0.0]
+
+
+#: Numeric options out of their range: refused by name before any work (exit 2).
+BAD_OPTIONS = [
+    ("montecarlo --seed 9223372036854775808", "--seed"),
+    ("montecarlo --seed -1", "--seed"),
+    ("montecarlo -n 0", "-n"),
+    ("montecarlo -n 1e3", "-n"),
+    ("montecarlo -n 100000000000", "GiB"),
+    ("montecarlo --chunk-size 0", "--chunk-size"),
+    ("montecarlo --chunk-size 1000000", "--chunk-size"),
+    ("minimum --grid 1", "--grid"),
+    ("minimum --grid 3", "--grid"),
+    ("minimum --grid 100000", "--grid"),
+    ("optimize --max-iterations 0", "--max-iterations"),
+    ("optimize --failure-probability 1e-9", "draws: 10000000000 surrogate draws"),
+    ("optimize --failure-probability 0.1 --draws 99999999", "--draws"),
+    ("trade --failure-probability 0.5 --seed -3", "--seed"),
+    ("ground-test --sample-rate 0", "--sample-rate"),
+    (
+        "flight-velocity --ground-pack-weight 1e300 --flight-pack-weight 1e-300 "
+        "--vehicle-weight 1e300 --ground-velocity 1e300 --ground-pressure 0 "
+        "--flight-pressure 0 --bore-area 1e300 --stroke 1e300",
+        "eq. (10) overflows",
+    ),
+]
+
+
+@pytest.mark.parametrize("command,message", BAD_OPTIONS)
+def test_bad_numeric_options_exit_2(command, message):
+    done = _run(*command.split())
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert message in done.stderr and "Traceback" not in done.stderr
+    assert done.stdout == ""
