@@ -247,8 +247,10 @@ def test_montecarlo_cli_bad_input_exits_2(capsys):
 
     assert main(["montecarlo", str(DEFAULT_CASE)]) == 2
     assert "no [[dispersions]]" in capsys.readouterr().err
-    assert main(["montecarlo", "-n", "0"]) == 2
-    assert "-n: must be >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:  # argparse's own exit
+        main(["montecarlo", "-n", "0"])
+    assert exit_info.value.code == 2
+    assert "argument -n: must be in [1, " in capsys.readouterr().err
 
 
 def test_two_processes_give_the_same_results(run16, tmp_path, capsys):
