@@ -22,11 +22,13 @@ from ._case import Simulation as Simulation
 from ._casefile import CaseError as CaseError
 from ._casefile import case_from_dict as case_from_dict
 from ._casefile import case_to_dict as case_to_dict
+from ._casefile import check_design_variable as check_design_variable
 from ._casefile import default_case as default_case
 from ._casefile import default_case_text as default_case_text
 from ._casefile import dumps_case as dumps_case
 from ._casefile import load_case as load_case
 from ._casefile import loads_case as loads_case
+from ._casefile import physical_range as physical_range
 from ._casefile import save_case as save_case
 from ._constants import STANDARD_GRAVITY as STANDARD_GRAVITY
 from ._design import (

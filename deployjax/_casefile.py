@@ -507,10 +507,15 @@ def _check_optimize(value: Any, case: Case, model: str) -> OptimizeSettings:
     for i, entry in enumerate(entries):
         where = f"{path}.variables[{i}]"
         variable = _check_table(where, entry, VARIABLE_KEYS)
-        parameter = variable["parameter"]
-        _check_parameter_path(
-            f"{where}.parameter", parameter, known, "a design variable"
+        check_design_variable(
+            case,
+            variable["parameter"],
+            variable["low"],
+            variable["high"],
+            where=where,
+            known=known,
         )
+        parameter = variable["parameter"]
         if parameter in first_with_parameter:
             raise CaseError(
                 f"{where}.parameter",
@@ -518,22 +523,48 @@ def _check_optimize(value: Any, case: Case, model: str) -> OptimizeSettings:
                 f"{path}.variables[{first_with_parameter[parameter]}])",
             )
         first_with_parameter[parameter] = i
-        if not variable["low"] < variable["high"]:
-            raise CaseError(
-                f"{where}.high",
-                f"must be > low ({variable['low']!r}), got {variable['high']!r}",
-            )
-        rule = _rule_for(parameter, model)
-        if rule is not None and rule.range is not None:
-            for bound in ("low", "high"):
-                if variable[bound] not in rule.range:
-                    raise CaseError(
-                        f"{where}.{bound}",
-                        f"must be {rule.range} (the range of {parameter}), got "
-                        f"{variable[bound]!r}",
-                    )
         variables.append(DesignVariable(**variable))
     return OptimizeSettings(**checked, variables=tuple(variables))
+
+
+def check_design_variable(
+    case: Case,
+    parameter: str,
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    where: str = "variable",
+    known=None,
+) -> None:
+    """Check that ``parameter`` can be a design variable of ``case`` within
+    ``low .. high``: the rule of ``[[optimize.variables]]``, for every caller.
+
+    The path must name a numeric parameter of the case (any system's table) outside
+    the settings tables (:data:`NOT_DESIGN_VARIABLES`); ``low < high`` when both are
+    given, and each bound given must lie in the parameter's physical range.
+
+    Raises:
+        CaseError: naming ``where.parameter``, ``where.low`` or ``where.high``.
+    """
+    from ._paths import parameter_paths  # _paths imports this module
+
+    if known is None:
+        known = parameter_paths(case, system="all")
+    _check_parameter_path(f"{where}.parameter", parameter, known, "a design variable")
+    for name, bound in (("low", low), ("high", high)):
+        if bound is not None and not math.isfinite(bound):
+            raise CaseError(
+                f"{where}.{name}", f"must be a finite number, got {bound!r}"
+            )
+    if low is not None and high is not None and not low < high:
+        raise CaseError(f"{where}.high", f"must be > low ({low!r}), got {high!r}")
+    allowed = physical_range(parameter, type(case.atmosphere).model)
+    for name, bound in (("low", low), ("high", high)):
+        if bound is not None and bound not in allowed:
+            raise CaseError(
+                f"{where}.{name}",
+                f"must be {allowed} (the range of {parameter}), got {bound!r}",
+            )
 
 
 def physical_range(path: str, model: str) -> Range:

@@ -282,29 +282,52 @@ def _write_report(directory: Path, study, sweeps, out) -> None:
     plt.close("all")
 
 
+_BOUNDS_SOURCES = {
+    "system": "the system's built-in bounds",
+    "case": "the case's [[optimize.variables]] entry",
+    "given": "given by --low and --high",
+    "derived": "derived: a decade either side of the case's value",
+}
+
+
+_MINIMUM_OPTIONS = {
+    "variable.parameter": "--variable",
+    "variable.low": "--low",
+    "variable.high": "--high",
+    "bounds": "--low/--high",
+}
+
+
+def _bounds_source(source: str) -> str:
+    if source.endswith("+given"):
+        return f"one bound given, the other {_BOUNDS_SOURCES[source[:-6]]}"
+    return _BOUNDS_SOURCES[source]
+
+
 def _cmd_minimum(args, context) -> int:
     case = context.load_case(args)
-    from ._minimum import DESIGN_VARIABLES, minimum_design
+    from deployjax import CaseError
+
+    from ._minimum import minimum_design
 
     system = args.system or case.deployment.system
-    bounds = None
-    if args.low is not None or args.high is not None:
-        default = DESIGN_VARIABLES[system][1]
-        bounds = (
-            default[0] if args.low is None else args.low,
-            default[1] if args.high is None else args.high,
-        )
+    bounds = (args.low, args.high)
     try:
         design = minimum_design(
             case, system=system, variable=args.variable, bounds=bounds, grid=args.grid
         )
-    except (ValueError, KeyError) as error:
-        raise context.BadInput(str(error).strip("'\"")) from None
+    except CaseError as error:  # named by the options that set it
+        option = _MINIMUM_OPTIONS.get(error.path, error.path)
+        raise context.BadInput(f"{option}: {error.problem}") from None
     if args.json:
         print(json.dumps(design.to_json(), allow_nan=False))
         return 0
     print(f"case:     {case.name}")
     print(f"system:   {design.system}   variable: {design.variable}")
+    print(
+        f"bounds:   {design.bounds[0]:.6g} .. {design.bounds[1]:.6g}   "
+        f"({_bounds_source(design.bounds_source)})"
+    )
     if design.value is None:
         print("no value within the bounds meets any combination of the constraints")
         return 0
@@ -441,8 +464,19 @@ def register(commands, context) -> None:
         metavar="PATH",
         help="design variable's parameter path (default: the system's main one)",
     )
-    minimum.add_argument("--low", type=float, help="lower bound of the search")
-    minimum.add_argument("--high", type=float, help="upper bound of the search")
+    minimum.add_argument(
+        "--low",
+        type=float,
+        help=(
+            "lower bound of the search (default: the case's [[optimize.variables]] "
+            "entry, the system's built-in bounds, or a tenth of the case's value)"
+        ),
+    )
+    minimum.add_argument(
+        "--high",
+        type=float,
+        help="upper bound of the search (default: likewise, or 10 times the value)",
+    )
     minimum.add_argument(
         "--grid",
         type=context.integer_option(4, 10000),

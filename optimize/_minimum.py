@@ -17,8 +17,12 @@ import math
 import numpy as np
 
 from deployjax import (
+    SYSTEMS,
     Case,
+    CaseError,
+    check_design_variable,
     get_parameter,
+    physical_range,
     set_parameter,
 )
 from deployjax._simulate import canonical_case
@@ -54,6 +58,13 @@ class MinimumDesign:
             implicit function theorem on the binding constraint (empty when
             ``binding`` is ``"lower_bound"`` or there is no value).
         bounds: the bounds searched.
+        bounds_source: where they came from: ``"system"`` (the system's built-in
+            bounds, :data:`DESIGN_VARIABLES`), ``"case"`` (the case's
+            ``[[optimize.variables]]``), ``"given"`` (the caller's), or
+            ``"derived"`` (a decade either side of the case's value, within the
+            parameter's physical range: a variable with no bounds of its own);
+            ``"<source>+given"`` when the caller gave one bound and the other came
+            from ``<source>``.
         evaluations: simulations run.
     """
 
@@ -67,6 +78,7 @@ class MinimumDesign:
     sensitivities: dict[str, float]
     bounds: tuple[float, float]
     evaluations: int
+    bounds_source: str = "system"
 
     def to_json(self) -> dict:
         """The ``deployjax minimum --json`` object."""
@@ -80,6 +92,7 @@ class MinimumDesign:
             "margins": self.margins,
             "sensitivities": self.sensitivities,
             "bounds": list(self.bounds),
+            "bounds_source": self.bounds_source,
         }
 
 
@@ -104,6 +117,74 @@ class _Evaluator:
             case = canonical_case(set_parameter(self.case, self.variable, value))
             self.cache[value] = margin_jacobian(case)
         return self.cache[value][0]
+
+
+#: A variable with no bounds of its own is searched this factor either side of its
+#: value in the case.
+DERIVED_BOUNDS_FACTOR = 10.0
+
+
+def _search_bounds(
+    case: Case,
+    system: str,
+    variable: str | None,
+    bounds: tuple[float | None, float | None] | None,
+) -> tuple[str, tuple[float, float], str]:
+    """The variable, the bounds searched and where they came from; ``ValueError``
+    (:class:`deployjax.CaseError`, naming ``variable`` or ``bounds``) for a path that
+    cannot be a design variable of ``system`` or bounds outside its range."""
+    if variable is None:
+        main = design_variables(case, system)[0]  # the case may override its bounds
+        variable = main.parameter
+    given_low, given_high = bounds if bounds is not None else (None, None)
+    check_design_variable(case, variable, given_low, given_high, where="variable")
+    table = variable.split(".")[0]
+    if table in SYSTEMS and table != system:
+        raise CaseError(
+            "variable.parameter",
+            f"{variable!r} is not read by the {system} system (its design variables "
+            f"are those of [{system}] and the tables every system reads)",
+        )
+    own = {v.parameter: v for v in design_variables(case, system)}
+    if variable in own:
+        entry = own[variable]
+        default = (float(entry.low), float(entry.high))
+        source = (
+            "case"
+            if any(v.parameter == variable for v in case.optimize.variables)
+            else "system"
+        )
+    else:
+        value = float(get_parameter(case, variable))
+        allowed = physical_range(variable, type(case.atmosphere).model)
+        if not value > 0:
+            default, source = (math.nan, math.nan), "derived"
+            if given_low is None or given_high is None:
+                raise CaseError(
+                    "variable.low",
+                    f"{variable!r} has no built-in bounds and its value in the case "
+                    f"({value!r}) is not > 0: give both bounds (--low and --high)",
+                )
+        else:
+            low = value / DERIVED_BOUNDS_FACTOR
+            high = value * DERIVED_BOUNDS_FACTOR
+            if allowed.high is not None:
+                high = min(
+                    high,
+                    float(np.nextafter(allowed.high, -np.inf))
+                    if allowed.high_open
+                    else float(allowed.high),
+                )
+            default, source = (low, high), "derived"
+    if given_low is not None or given_high is not None:
+        source = "given" if None not in (given_low, given_high) else source + "+given"
+    low = default[0] if given_low is None else float(given_low)
+    high = default[1] if given_high is None else float(given_high)
+    if not (0 < low < high and math.isfinite(high)):
+        raise CaseError(
+            "bounds", f"must satisfy 0 < low < high, got {(low, high)} for {variable}"
+        )
+    return variable, (low, high), source
 
 
 def _root(evaluate: _Evaluator, name: str, low: float, high: float, xtol: float):
@@ -149,7 +230,10 @@ def minimum_design(
         system: the system to design (default: ``case.deployment.system``).
         variable: the design variable's parameter path (default: the system's, see
             :data:`DESIGN_VARIABLES`).
-        bounds: (low, high) searched; default from :data:`DESIGN_VARIABLES`.
+        bounds: (low, high) searched; either may be ``None`` (that bound from the
+            defaults). Default: the case's ``[[optimize.variables]]`` entry for the
+            path, else the system's built-in bounds (:data:`DESIGN_VARIABLES`), else a
+            decade either side of the case's value (``bounds_source`` says which).
         grid: geometric grid points that bracket the answer before root finding.
         xtol: relative tolerance on the value.
         sensitivities: also compute d value / d parameter (one forward-mode
@@ -169,18 +253,9 @@ def minimum_design(
     if system is not None:
         case = case.with_system(system)
     system = case.deployment.system
-    if variable is None:
-        main = design_variables(case, system)[0]  # the case may override its bounds
-        variable, default_bounds = main.parameter, (float(main.low), float(main.high))
-    else:
-        default_bounds = DESIGN_VARIABLES[system][1]
-        for v in case.optimize.variables:
-            if v.parameter == variable:
-                default_bounds = (float(v.low), float(v.high))
-    low, high = bounds or default_bounds
-    if not (0 < low < high and math.isfinite(high)):
-        raise ValueError(f"bounds must satisfy 0 < low < high, got {(low, high)}")
-    get_parameter(case, variable)  # a clear error for an unknown path
+    variable, (low, high), bounds_source = _search_bounds(
+        case, system, variable, bounds
+    )
     evaluate = _Evaluator(case, variable)
 
     points = list(np.geomspace(low, high, grid))
@@ -205,6 +280,7 @@ def minimum_design(
             {},
             (low, high),
             len(evaluate.cache),
+            bounds_source,
         )
     indices = [CONSTRAINTS.index(c) for c in chosen]
     first = int(np.argmax(met[:, indices].all(axis=1)))
@@ -239,4 +315,5 @@ def minimum_design(
         sensitivities=derivatives,
         bounds=(low, high),
         evaluations=len(evaluate.cache),
+        bounds_source=bounds_source,
     )

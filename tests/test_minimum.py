@@ -134,10 +134,76 @@ def test_rocket_minimum_and_lower_bound(default_dict):
 
 def test_bad_variable_and_bounds(default_dict):
     case = dj.case_from_dict(default_dict)
-    with pytest.raises(KeyError, match="vehicle.mas"):
+    with pytest.raises(dj.CaseError, match="vehicle.mas"):
         minimum_design(case, variable="vehicle.mas")
-    with pytest.raises(ValueError, match="bounds"):
+    with pytest.raises(dj.CaseError, match="must be > low"):
         minimum_design(case, bounds=(10.0, 5.0))
+
+
+@pytest.mark.parametrize(
+    ("variable", "bounds", "path", "problem"),
+    [
+        # What [[optimize.variables]] refuses, minimum refuses too.
+        ("simulation.rtol", None, "variable.parameter", "settings, not design"),
+        ("constraints.min_tension", None, "variable.parameter", "settings"),
+        (
+            "optimize.structure_weight_per_reaction_load",
+            None,
+            "variable.parameter",
+            "settings",
+        ),
+        ("vehicle.mas", None, "variable.parameter", "close matches: vehicle.mass"),
+        # Another system's table: the mortar's run never reads it.
+        ("drogue.drag_area", None, "variable.parameter", "not read by the mortar"),
+        # Bounds outside the parameter's physical range, or not numbers.
+        ("bag.wake_factor", (0.1, 2.0), "variable.high", "in [0, 1.5]"),
+        ("mortar.ejection_velocity", (-1.0, 50.0), "variable.low", ">= 0"),
+        ("mortar.ejection_velocity", (float("nan"), 50.0), "variable.low", "finite"),
+        ("mortar.ejection_velocity", (1.0, float("inf")), "variable.high", "finite"),
+        # No bounds of its own and a case value of 0: nothing to derive them from.
+        ("flight.flight_path_angle", None, "variable.low", "give both bounds"),
+    ],
+)
+def test_design_variable_rules(default_dict, variable, bounds, path, problem):
+    case = dj.case_from_dict(default_dict)
+    with pytest.raises(dj.CaseError) as error:
+        minimum_design(case, variable=variable, bounds=bounds, sensitivities=False)
+    assert error.value.path == path and problem in error.value.problem
+    # The case file's [[optimize.variables]] applies the same rule (another system's
+    # variable is allowed there: it is left out while designing this one).
+    if path == "variable.parameter" and "not read" not in problem:
+        entry = {"parameter": variable, "low": 1.0, "high": 2.0}
+        with pytest.raises(dj.CaseError) as error_in_file:
+            dj.case_from_dict({**default_dict, "optimize": {"variables": [entry]}})
+        assert problem in error_in_file.value.problem
+
+
+def test_bounds_and_where_they_come_from(default_dict):
+    case = dj.case_from_dict(default_dict)
+    mass = float(default_dict["vehicle"]["mass"])
+    # No bounds of its own: a decade either side of the case's value, not the
+    # mortar's 1..200 m/s.
+    derived = minimum_design(case, variable="vehicle.mass", sensitivities=False)
+    assert derived.bounds == (mass / 10, mass * 10)
+    assert derived.bounds_source == "derived"
+    # ... clipped to the physical range (bag.wake_factor <= 1.5).
+    wake = float(default_dict["bag"]["wake_factor"])
+    clipped = minimum_design(
+        case.with_system("drogue"), variable="bag.wake_factor", sensitivities=False
+    )
+    assert clipped.bounds == (wake / 10, min(10 * wake, 1.5))
+    # The system's own, the case's override, one bound given, both given.
+    assert minimum_design(case, sensitivities=False).bounds == (1.0, 200.0)
+    entry = {"parameter": "mortar.ejection_velocity", "low": 2.0, "high": 150.0}
+    overridden = dj.case_from_dict({**default_dict, "optimize": {"variables": [entry]}})
+    from_case = minimum_design(overridden, sensitivities=False)
+    assert (from_case.bounds, from_case.bounds_source) == ((2.0, 150.0), "case")
+    one = minimum_design(case, bounds=(None, 120.0), sensitivities=False)
+    assert (one.bounds, one.bounds_source) == ((1.0, 120.0), "system+given")
+    both = minimum_design(case, bounds=(5.0, 120.0), sensitivities=False)
+    assert (both.bounds, both.bounds_source) == ((5.0, 120.0), "given")
+    assert both.value == pytest.approx(from_case.value, rel=1e-8)
+    assert both.to_json()["bounds_source"] == "given"
 
 
 def test_cli_minimum_json(capsys):
@@ -165,6 +231,20 @@ def test_cli_minimum_text_and_bad_variable(capsys):
     )
     assert bad.returncode == 2 and "vehicle.mas" in bad.stderr
     assert "Traceback" not in bad.stderr
+    for options, message in (
+        (["--variable", "simulation.rtol"], "--variable: "),
+        (["--variable", "rocket.thrust"], "not read by the mortar system"),
+        (["--low", "300"], "--low/--high: must satisfy 0 < low < high"),
+        (["--high", "nan"], "--high: must be a finite number"),
+        (["--variable", "bag.wake_factor", "--high", "3"], "--high: must be in"),
+    ):
+        assert main(["minimum", *options]) == 2, options
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, (options, err)
+    assert main(["minimum", "--variable", "vehicle.mass"]) == 0
+    assert "(derived: a decade either side of the case's value)" in (
+        capsys.readouterr().out
+    )
 
 
 def test_reaction_load_sensitivities_match_re_solved_minima(default_dict):
