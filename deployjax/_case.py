@@ -11,6 +11,8 @@ parameter path ``vehicle.mass``.
 import dataclasses
 
 import equinox as eqx
+import jax
+import numpy as np
 
 from ._atmosphere import AbstractAtmosphere
 from ._design import OptimizeSettings
@@ -54,6 +56,18 @@ class Constraints(eqx.Module):
     max_reaction_load: FloatScalar = eqx.field(converter=as_leaf, default=20000.0)
 
 
+#: The tolerances the integrator is allowed, ``(smallest, largest)``. Above 1e-3 the
+#: step-size controller no longer means what it says (the default case's minimum
+#: tension is 1.5 % off at rtol = 1e-3 and 2 % at 1e-2; at rtol = 1 the vehicle speeds
+#: up from 450 to 648 m/s); below 1e-14 float64 cannot meet the request.
+RTOL_RANGE: tuple[float, float] = (1e-14, 1e-3)
+#: ``atol`` (in the states' units, m and m/s): any positive value up to 1e-3.
+ATOL_RANGE: tuple[float, float] = (0.0, 1e-3)
+#: ``max_steps``: at least 1 (a run that needs more ends as ``solver_failure``), at
+#: most 10^6 (the solver's buffers grow with it).
+MAX_STEPS_RANGE: tuple[int, int] = (1, 1_000_000)
+
+
 class Simulation(eqx.Module):
     """Settings of the numerical integration.
 
@@ -62,15 +76,38 @@ class Simulation(eqx.Module):
             with status ``time_limit`` (s).
         rtol, atol: tolerances of the adaptive step-size controller (array leaves:
             changing them does not recompile; derivatives with respect to them are
-            not reported).
+            not reported). ``rtol`` in :data:`RTOL_RANGE`, ``0 < atol <= 1e-3``.
         max_steps: most solver steps per integration segment (static: changing it
-            recompiles). A run that needs more ends with status ``solver_failure``.
+            recompiles), 1 to 10^6. A run that needs more ends with status
+            ``solver_failure``.
     """
 
     time_limit: FloatScalar = eqx.field(converter=as_leaf, default=20.0)
     rtol: FloatScalar = eqx.field(converter=as_leaf, default=1e-8)
     atol: FloatScalar = eqx.field(converter=as_leaf, default=1e-8)
     max_steps: int = eqx.field(static=True, default=1024)
+
+    def __check_init__(self):
+        checks = (
+            ("rtol", self.rtol, RTOL_RANGE, False),
+            ("atol", self.atol, ATOL_RANGE, True),
+            ("max_steps", self.max_steps, MAX_STEPS_RANGE, False),
+        )
+        for name, value, (low, high), low_open in checks:
+            if isinstance(value, jax.core.Tracer):
+                continue
+            values = np.asarray(value)
+            if (
+                values.size
+                and not (
+                    ((values > low) if low_open else (values >= low)) & (values <= high)
+                ).all()
+            ):
+                bracket = "(" if low_open else "["
+                raise ValueError(
+                    f"simulation.{name} must be in {bracket}{low:g}, {high:g}], got "
+                    f"{value!r}"
+                )
 
 
 class Case(eqx.Module):

@@ -29,7 +29,15 @@ import equinox as eqx
 import numpy as np
 
 from ._atmosphere import ATMOSPHERES
-from ._case import Case, Constraints, Deployment, Simulation
+from ._case import (
+    ATOL_RANGE,
+    MAX_STEPS_RANGE,
+    RTOL_RANGE,
+    Case,
+    Constraints,
+    Deployment,
+    Simulation,
+)
 from ._design import DesignVariable, OptimizeSettings
 from ._dispersion import DISPERSIONS
 from ._parachute import Bag, Parachute, Section
@@ -241,9 +249,9 @@ TABLES: dict[str, Table] = {
         Simulation,
         {
             "time_limit": number(POSITIVE, required=False),
-            "rtol": number(POSITIVE, required=False),
-            "atol": number(POSITIVE, required=False),
-            "max_steps": integer(Range(1.0), required=False),
+            "rtol": number(Range(*RTOL_RANGE), required=False),
+            "atol": number(Range(*ATOL_RANGE, low_open=True), required=False),
+            "max_steps": integer(Range(*map(float, MAX_STEPS_RANGE)), required=False),
         },
         False,
     ),

@@ -648,9 +648,17 @@ RANGE_RULES = [
     ("constraints.max_deployment_time", 0.0, "must be > 0, got 0.0"),
     ("constraints.max_reaction_load", -1.0, "must be > 0, got -1.0"),
     ("simulation.time_limit", 0.0, "must be > 0, got 0.0"),
-    ("simulation.rtol", 0.0, "must be > 0, got 0.0"),
-    ("simulation.atol", -1e-8, "must be > 0, got -1e-08"),
-    ("simulation.max_steps", 0, "must be >= 1, got 0"),
+    # Tolerances where the integrator means what it says (issue 13, class 6): rtol = 1
+    # printed a vehicle speeding up from 450 to 648 m/s.
+    ("simulation.rtol", 0.0, "must be in [1e-14, 0.001], got 0.0"),
+    ("simulation.rtol", 1.0, "must be in [1e-14, 0.001], got 1.0"),
+    ("simulation.rtol", 2e-3, "must be in [1e-14, 0.001], got 0.002"),
+    ("simulation.rtol", 1e-15, "must be in [1e-14, 0.001], got 1e-15"),
+    ("simulation.atol", -1e-8, "must be in (0, 0.001], got -1e-08"),
+    ("simulation.atol", 0.0, "must be in (0, 0.001], got 0.0"),
+    ("simulation.atol", 0.01, "must be in (0, 0.001], got 0.01"),
+    ("simulation.max_steps", 0, "must be in [1, 1e+06], got 0"),
+    ("simulation.max_steps", 10**7, "must be in [1, 1e+06], got 10000000"),
 ]
 
 
@@ -683,6 +691,11 @@ GOOD_VALUES = [
     ("constraints.min_tension", -500.0),
     ("constraints.min_tension", 1e4),
     ("simulation.max_steps", 1),
+    ("simulation.max_steps", 10**6),
+    ("simulation.rtol", 1e-14),
+    ("simulation.rtol", 1e-3),
+    ("simulation.atol", 1e-3),
+    ("simulation.atol", 1e-300),
 ]
 
 
@@ -1082,3 +1095,18 @@ def test_dispersion_duplicates_are_rejected(default_dict):
         dj.CaseError, match=r"dispersions\[1\].parameter: .* already dispersed"
     ):
         dj.case_from_dict(default_dict)
+
+
+def test_simulation_settings_checked_in_python_too():
+    # The same ranges hold for a Simulation built in Python, not from a file.
+    for settings, message in (
+        ({"rtol": 1.0}, "simulation.rtol must be in [1e-14, 0.001]"),
+        ({"atol": 0.0}, "simulation.atol must be in (0, 0.001]"),
+        ({"max_steps": 0}, "simulation.max_steps must be in [1, 1e+06]"),
+    ):
+        with pytest.raises(ValueError, match=re.escape(message)):
+            Simulation(**settings)
+    Simulation(rtol=1e-3, atol=1e-3, max_steps=1)
+    Simulation(rtol=np.array([1e-8, 1e-6]))  # a batch of settings: each checked
+    with pytest.raises(ValueError, match="simulation.rtol"):
+        Simulation(rtol=np.array([1e-8, 1.0]))
