@@ -14,6 +14,7 @@ from ._minimum import MinimumDesign as MinimumDesign
 from ._minimum import minimum_design as minimum_design
 from ._objective import objective as objective
 from ._objective import weight_breakdown as weight_breakdown
+from ._optimizer import TERMINATIONS as TERMINATIONS
 from ._optimizer import Iteration as Iteration
 from ._optimizer import OptimizedDesign as OptimizedDesign
 from ._optimizer import optimize_design as optimize_design

@@ -86,9 +86,32 @@ def _finite(value):
     return value
 
 
+def _verdict(design) -> str:
+    if design.feasible:
+        return "feasible" if design.converged else "feasible, NOT CONVERGED"
+    if not design.converged:
+        return "no feasible design found yet: NOT CONVERGED"
+    return "INFEASIBLE within the bounds"
+
+
 def _print_design(design) -> None:
-    verdict = "feasible" if design.feasible else "INFEASIBLE within the bounds"
-    print(f"system:    {design.system}   ({verdict}; {design.iterations} iterations)")
+    print(
+        f"system:    {design.system}   ({_verdict(design)}; "
+        f"{design.iterations} iterations)"
+    )
+    if not design.converged:
+        from ._optimizer import TERMINATIONS
+
+        print(
+            f"  the optimizer stopped early: {TERMINATIONS[design.termination]}; "
+            "this is the best design found so far"
+            + (
+                " (possibly heavier than the optimum)"
+                if design.feasible
+                else " (it does not show that the constraints cannot be met)"
+            )
+            + "; raise --max-iterations"
+        )
     for path, value in design.design.items():
         low, high = design.bounds[path]
         bound = "   (at a bound)" if path in design.at_bounds else ""

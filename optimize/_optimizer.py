@@ -69,6 +69,17 @@ _ACTIVE = 1e-4
 #: Most multiplier updates (the iteration budget usually ends the run first).
 _MAX_OUTER = 60
 
+#: Why the optimizer stopped (``OptimizedDesign.termination``); the first two are
+#: convergence (``OptimizedDesign.converged``), the others ran out of budget.
+TERMINATIONS: dict[str, str] = {
+    "converged": "the violation and the change of the objective fell below tolerance",
+    "stationary": "three successive inner solves made no progress (a stationary "
+    "point within the bounds)",
+    "max_iterations": "the evaluation budget (max_iterations) ran out",
+    "max_outer": f"{_MAX_OUTER} multiplier updates did not converge",
+}
+CONVERGED_TERMINATIONS: tuple[str, ...] = ("converged", "stationary")
+
 
 @functools.cache
 def _lbfgs():
@@ -119,6 +130,13 @@ class OptimizedDesign:
         violated: constraints not met (empty when feasible).
         at_bounds: design variables at one of their bounds.
         iterations: optimizer iterations (gradient evaluations) run.
+        termination: why the (last) optimization round stopped, a key of
+            :data:`optimize.TERMINATIONS`.
+        converged: whether it stopped because it converged (``"converged"`` or
+            ``"stationary"``) rather than at its budget; an unconverged design is
+            the best found so far: an infeasible one does not show that the system
+            cannot meet the constraints, a feasible one may be heavier than the
+            optimum.
         history: every iteration, for convergence plots (of every round of a
             robust design).
         case: the case with the design applied.
@@ -152,6 +170,11 @@ class OptimizedDesign:
     history: tuple[Iteration, ...]
     case: Case = dataclasses.field(repr=False)
     robust: dict | None = None
+    termination: str = "converged"
+
+    @property
+    def converged(self) -> bool:
+        return self.termination in CONVERGED_TERMINATIONS
 
     def to_json(self) -> dict:
         """The ``deployjax optimize --json`` object."""
@@ -174,6 +197,8 @@ class OptimizedDesign:
             "violated": list(self.violated),
             "at_bounds": list(self.at_bounds),
             "iterations": self.iterations,
+            "converged": self.converged,
+            "termination": self.termination,
             **({"robust": self.robust} if self.robust is not None else {}),
         }
 
@@ -391,8 +416,13 @@ def _solve(
 
     last_violation, last_objective = math.inf, math.inf
     still = 0  # consecutive inner solves that did not move
+    termination = "max_outer"
     for _ in range(_MAX_OUTER):
-        if problem.evaluations >= max_iterations or still >= 3:
+        if problem.evaluations >= max_iterations:
+            termination = "max_iterations"
+            break
+        if still >= 3:
+            termination = "stationary"
             break
         # Inner problem: projected L-BFGS (optax) with Armijo backtracking.
         start_of_inner = np.array(z)
@@ -446,12 +476,14 @@ def _solve(
             violation < tolerance
             and abs(f - last_objective) < tolerance * objective_scale
         ):
+            termination = "converged"
             break
         if violation > 0.25 * last_violation:
             penalty = min(10.0 * penalty, 1e8)
         last_violation, last_objective = violation, float(f)
 
     problem.multipliers, problem.penalty = multipliers, penalty
+    problem.termination = termination
     z = _polish(problem, z, multipliers)
     margins = problem.verify(z)
     if _feasible(margins) and best_feasible:
@@ -580,4 +612,5 @@ def _result(
         history=tuple(history),
         case=set_parameters(problem.original, problem.design(z)),
         robust=robust,
+        termination=problem.termination,
     )

@@ -131,6 +131,7 @@ class DesignProblem:
         #: The augmented Lagrangian's state at the end of the last solve.
         self.multipliers: np.ndarray | None = None
         self.penalty = 10.0
+        self.termination = "converged"  # why the last solve stopped (_optimizer)
 
     def precompile(self) -> None:
         """Trace the compiled evaluator now and compile it in a background thread

@@ -59,6 +59,17 @@ def _verified(design: OptimizedDesign) -> str:
     return f"{check['estimate']:.3g} [{low:.3g}, {high:.3g}] {check['verdict']}"
 
 
+def _iterations(design: OptimizedDesign) -> str:
+    n = design.iterations
+    return f"{n} iteration" + ("" if n == 1 else "s")
+
+
+def _feasible_cell(design: OptimizedDesign) -> str:
+    if design.feasible:
+        return "yes"
+    return "NO" if design.converged else "not found yet"
+
+
 def recommend(designs: dict[str, OptimizedDesign]) -> tuple[str | None, list[str]]:
     """The recommended system (the lightest feasible one) and the reasons, one
     sentence per system, in the report's terms."""
@@ -67,13 +78,23 @@ def recommend(designs: dict[str, OptimizedDesign]) -> tuple[str | None, list[str
     ranked = sorted(feasible, key=lambda s: feasible[s].objective)
     chosen = ranked[0] if ranked else None
     for system, design in designs.items():
+        if not design.feasible and not design.converged:
+            reasons.append(
+                f"{system}: undecided: the optimizer stopped at its budget "
+                f"({_iterations(design)}) before finding a feasible design "
+                f"({_describe_violations(design)} at the best design so far); raise "
+                "--max-iterations"
+            )
+            continue
         if not design.feasible:
             reasons.append(
                 f"{system}: infeasible within the design bounds ({_describe_violations(design)} "
                 f"at the best design found)"
             )
             continue
-        binding = ", ".join(design.active) or "no constraint (a bound)"
+        binding = ", ".join(design.active) or (
+            "no constraint (a bound)" if design.converged else "none yet"
+        )
         text = (
             f"{system}: {design.objective:.4g} N "
             f"(hardware {design.objective - design.weight['structure']:.4g} N, "
@@ -82,21 +103,37 @@ def recommend(designs: dict[str, OptimizedDesign]) -> tuple[str | None, list[str
         )
         if design.at_bounds:
             text += f"; at a bound: {', '.join(design.at_bounds)}"
+        if not design.converged:
+            text += (
+                f"; NOT CONVERGED (stopped at its budget, {_iterations(design)}): "
+                "the optimum may be lighter"
+            )
         if design.robust is not None:
             text += (
                 f"; P(failure) <= {design.robust['failure_probability']:g} required, "
                 f"independent Monte Carlo {_verified(design)}"
             )
         reasons.append(text)
+    unconverged = [s for s, d in designs.items() if not d.converged]
     if chosen is None:
-        reasons.insert(0, "no system meets every constraint within its design bounds")
+        line = "no system meets every constraint within its design bounds"
+        if unconverged:
+            line = (
+                "no recommendation: no feasible design found, and the optimizer did "
+                f"not converge for {', '.join(unconverged)}"
+            )
     else:
         line = f"recommended: {chosen}, the lightest system that meets every constraint"
         if len(ranked) > 1:
             second = ranked[1]
             saving = feasible[second].objective - feasible[chosen].objective
             line += f" ({saving:.4g} N lighter than {second})"
-        reasons.insert(0, line)
+        if unconverged:
+            line += (
+                f"; PROVISIONAL: the optimizer did not converge for "
+                f"{', '.join(unconverged)} (raise --max-iterations)"
+            )
+    reasons.insert(0, line)
     return chosen, reasons
 
 
@@ -122,6 +159,7 @@ class TradeStudy:
             "case": self.case_name,
             "systems": {s: d.to_json() for s, d in self.designs.items()},
             "recommended": self.recommended,
+            "converged": all(d.converged for d in self.designs.values()),
             "reasons": self.reasons,
         }
 
@@ -136,7 +174,8 @@ class TradeStudy:
                     for d in designs
                 ],
             ),
-            ("feasible", ["yes" if d.feasible else "NO" for d in designs]),
+            ("feasible", [_feasible_cell(d) for d in designs]),
+            ("converged", ["yes" if d.converged else "NO" for d in designs]),
             ("total weight (N)", [f"{d.objective:.4g}" for d in designs]),
         ]
         components = sorted({k for d in designs for k in d.weight if k != "total"})

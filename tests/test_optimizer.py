@@ -229,6 +229,46 @@ def test_trade_study_recommends_the_lightest_feasible(single_designs, default_di
     assert weight_breakdown(study.designs["drogue"].case)["structure"] > 0
 
 
+def test_converged_designs_say_so(single_designs, default_dict):
+    _, designs = single_designs
+    for design in designs.values():
+        assert design.converged and design.termination in ("converged", "stationary")
+        assert design.to_json()["converged"] is True
+    # The default mortar is infeasible because the physics says so (eq. (9) load),
+    # and the optimizer says it converged, so the trade may call it infeasible.
+    mortar = optimize_design(dj.case_from_dict(default_dict), system="mortar")
+    assert not mortar.feasible and mortar.converged
+
+
+def test_unconverged_optimizer_says_so(default_dict, capsys):
+    # Issue 13, class 7: `trade --max-iterations 1` recommended a design 25 % heavier
+    # than the converged one and called the drogue infeasible, without a word.
+    case = dj.case_from_dict(default_dict)
+    design = optimize_design(case, system="drogue", max_iterations=1)
+    assert (design.converged, design.termination) == (False, "max_iterations")
+    assert not design.feasible  # the start, drag area 2 m^2, is too slow
+    out = design.to_json()
+    assert (out["converged"], out["termination"]) == (False, "max_iterations")
+    study = trade_study(case, max_iterations=1)
+    assert study.to_json()["converged"] is False
+    assert "PROVISIONAL" in study.reasons[0]
+    assert not any("infeasible" in r for r in study.reasons)
+    undecided = [r for r in study.reasons if "undecided" in r]
+    assert {r.split(":")[0] for r in undecided} == {
+        s for s, d in study.designs.items() if not d.feasible
+    }
+    rows = dict(study.rows())
+    assert rows["converged"] == ["NO"] * len(study.designs)
+    assert "NO" not in rows["feasible"]  # "not found yet", not "NO"
+    assert main(["optimize", "--system", "drogue", "--max-iterations", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "no feasible design found yet: NOT CONVERGED" in text
+    assert "raise --max-iterations" in text and "INFEASIBLE" not in text
+    assert main(["trade", "--max-iterations", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "PROVISIONAL" in text and "infeasible" not in text.lower()
+
+
 def test_optimize_cli_json(capsys, tmp_path):
     plot = tmp_path / "convergence.png"
     assert main(["optimize", "--system", "drogue", "--json", "--plot", str(plot)]) == 0
