@@ -4,6 +4,7 @@ import argparse
 import json
 import os
 import sys
+import warnings
 
 from ._systems import SYSTEMS
 
@@ -250,11 +251,22 @@ def _cmd_montecarlo(args) -> int:
             f"({p['failures']} of {result.samples})"
         )
     print(
-        "quantiles     "
+        "quantiles         "
         + "".join(f"{k:>12}" for k in ("p01", "p05", "p50", "p95", "p99"))
+        + "   of samples"
     )
     for name, q in out["quantiles"].items():
-        print(f"  {name:<16}" + "".join(f"{v:>12.5g}" for v in q.values()))
+        cells = "".join(
+            f"{v:>12.5g}" if v is not None else f"{'-':>12}" for v in q.values()
+        )
+        counted = out["quantile_samples"][name]
+        which = "all" if counted == result.samples else f"{counted}"
+        print(f"  {name:<16}{cells}   {which}")
+    if out["quantile_samples"]["deployment_time"] < result.samples:
+        print(
+            "  (deployment time and rate at the end: over the samples that reached "
+            "full stretch)"
+        )
     rate = out["simulation_rate"]
     print(
         f"simulation rate: {'-' if rate is None else f'{rate:.4g}'} samples/s "
@@ -814,6 +826,25 @@ def _add_plugin_commands(commands, add_case_arguments) -> None:
         entry_point.load()(commands, context)
 
 
+def _one_line_warning(command: str):
+    """``warnings.showwarning`` for the command line: deployjax's own warnings as
+    one line on stderr (once, from process 0 of a multi-process run); others as
+    Python shows them."""
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        from ._montecarlo import DispersionWarning
+
+        if not issubclass(category, DispersionWarning):
+            return default(message, category, filename, lineno, file, line)
+        import jax
+
+        if jax.process_index() == 0:
+            print(f"deployjax {command}: warning: {message}", file=sys.stderr)
+
+    return show
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``deployjax`` console script."""
     parser = _parser()
@@ -823,7 +854,9 @@ def main(argv: list[str] | None = None) -> int:
 
     enable_compilation_cache()
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning(args.command)
+            return args.func(args)
     except BrokenPipeError:  # e.g. `deployjax sensitivities | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

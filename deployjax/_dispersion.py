@@ -19,7 +19,7 @@ from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
-from jax.scipy.special import ndtr, ndtri
+from jax.scipy.special import log_ndtr, ndtr, ndtri
 
 from ._leaf import as_leaf
 from ._types import FloatScalar, FloatScalarLike
@@ -37,14 +37,9 @@ __all__ = [
 _U_MARGIN = 1e-15
 
 
-def _inside(u, low_p, high_p):
-    """u in (0, 1) mapped into the probability interval [low_p, high_p]."""
-    u = jnp.clip(u, _U_MARGIN, 1.0 - _U_MARGIN)
-    return low_p + u * (high_p - low_p)
-
-
-#: A standardised bound beyond which the normal CDF is 0 or 1 in float64.
-_FAR = 40.0
+#: An infinite standardised bound is replaced by -+_FAR (its log CDF, about
+#: -5e5, is finite: no NaN in derivatives, and no finite bound is that far).
+_FAR = 1e3
 
 
 def _standardised(bound, mean, std, infinite):
@@ -52,15 +47,59 @@ def _standardised(bound, mean, std, infinite):
     division (a double where: its derivative is 0, not NaN)."""
     finite = jnp.isfinite(bound)
     value = (jnp.where(finite, bound, mean) - mean) / std
-    return jnp.where(finite, jnp.clip(value, -_FAR, _FAR), infinite)
+    return jnp.where(finite, value, infinite)
+
+
+#: Below this log probability the normal quantile is found by Newton's method on
+#: ``log_ndtr`` (``exp`` of it would underflow float64 near 1e-308).
+_DEEP_LOG_P = -600.0
+
+
+def _ndtri_of_log(log_p):
+    """The standard normal quantile z with log Phi(z) = log_p (log_p <= 0), also
+    far in the lower tail where Phi(z) underflows: there, from the asymptotic
+    expansion Phi(z) ~ phi(z) / -z, refined by Newton steps on log_ndtr (quadratic
+    convergence; four reach float64 precision from that start)."""
+    deep = log_p < _DEEP_LOG_P
+    moderate = ndtri(jnp.exp(jnp.where(deep, -1.0, log_p)))
+    t = -2.0 * jnp.where(deep, log_p, 2 * _DEEP_LOG_P)  # > 0
+    z = -jnp.sqrt(t - jnp.log(t) - jnp.log(2 * jnp.pi))
+    for _ in range(4):
+        log_pdf = -0.5 * z * z - 0.5 * jnp.log(2 * jnp.pi)
+        log_cdf = log_ndtr(z)
+        z = z - (log_cdf - jnp.where(deep, log_p, 2 * _DEEP_LOG_P)) * jnp.exp(
+            log_cdf - log_pdf
+        )
+    return jnp.where(deep, z, moderate)
+
+
+def _truncated_standard_normal(u, a, b):
+    """Inverse CDF of the standard normal conditioned on [a, b] (a < b), accurate
+    also far in a tail (e.g. [60, 160], where Phi is 1 in float64) and in the upper
+    tail of a wide interval. A draw whose probability Phi(a) + u (Phi(b) - Phi(a))
+    is above 1/2 is made in the reflected problem, -z on [-b, -a] with u -> 1 - u
+    (the same value, by the symmetry of the normal), so every quantile is taken in
+    a lower tail, where the probabilities are carried as logarithms:
+    log(Phi(a) + u (Phi(b) - Phi(a))) = log Phi(b) + log(u + (1 - u) Phi(a)/Phi(b)).
+    """
+    flip = ndtr(a) + u * (ndtr(b) - ndtr(a)) > 0.5  # a decision: needs no precision
+    low, high = jnp.where(flip, -b, a), jnp.where(flip, -a, b)
+    v, one_minus_v = jnp.where(flip, 1.0 - u, u), jnp.where(flip, u, 1.0 - u)
+    log_low, log_high = log_ndtr(low), log_ndtr(high)
+    log_p = log_high + jnp.log(v + one_minus_v * jnp.exp(log_low - log_high))
+    z = jnp.clip(_ndtri_of_log(jnp.minimum(log_p, 0.0)), low, high)
+    return jnp.where(flip, -z, z)
 
 
 def _truncated_normal(u, mean, std, low, high):
     """Inverse CDF of N(mean, std^2) conditioned on [low, high] (either infinite)."""
-    low_p = ndtr(_standardised(low, mean, std, -_FAR))
-    high_p = ndtr(_standardised(high, mean, std, _FAR))
-    value = mean + std * ndtri(_inside(u, low_p, high_p))
-    return jnp.clip(value, low, high)
+    u = jnp.clip(u, _U_MARGIN, 1.0 - _U_MARGIN)
+    z = _truncated_standard_normal(
+        u,
+        _standardised(low, mean, std, -_FAR),
+        _standardised(high, mean, std, _FAR),
+    )
+    return jnp.clip(mean + std * z, low, high)
 
 
 class AbstractDispersion(eqx.Module):

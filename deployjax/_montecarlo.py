@@ -13,6 +13,7 @@ import csv
 import dataclasses
 import math
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -229,16 +230,31 @@ class MonteCarloResult:
             }
         return out
 
-    def quantiles(self) -> dict[str, dict[str, float]]:
-        """p01 ... p99 of ``min_tension``, ``deployment_time`` and ``rate_at_end``
-        over all samples."""
+    def quantile_samples(self) -> dict[str, np.ndarray]:
+        """The samples each quantile is taken over (boolean, per result):
+        ``min_tension`` over every sample (the lowest T_V until the run ended, a
+        stall's included), ``deployment_time`` and ``rate_at_end`` over those that
+        reached full stretch (a stalled or failed run has no deployment time); a
+        non-finite value is never counted."""
+        full = self.status == int(Status.full_stretch._value)
         return {
-            name: {
-                key: float(np.quantile(getattr(self, name), q))
+            "min_tension": np.isfinite(self.min_tension),
+            "deployment_time": full & np.isfinite(self.deployment_time),
+            "rate_at_end": full & np.isfinite(self.rate_at_end),
+        }
+
+    def quantiles(self) -> dict[str, dict[str, float | None]]:
+        """p01 ... p99 of ``min_tension``, ``deployment_time`` and ``rate_at_end``
+        over the samples of :meth:`quantile_samples`; ``None`` where there are
+        none (e.g. every sample stalled)."""
+        out = {}
+        for name, counted in self.quantile_samples().items():
+            values = getattr(self, name)[counted]
+            out[name] = {
+                key: float(np.quantile(values, q)) if values.size else None
                 for key, q in _QUANTILES.items()
             }
-            for name in ("min_tension", "deployment_time", "rate_at_end")
-        }
+        return out
 
     def worst(self, count: int = 5) -> list[dict]:
         """The samples with the lowest tension margin (failed samples first)."""
@@ -254,9 +270,9 @@ class MonteCarloResult:
                 p: float(self.values[index, j]) for j, p in enumerate(self.parameters)
             },
             "status": STATUS_NAMES[int(self.status[index])],
-            "deployment_time": float(self.deployment_time[index]),
-            "min_tension": float(self.min_tension[index]),
-            "rate_at_end": float(self.rate_at_end[index]),
+            "deployment_time": _finite_or_none(float(self.deployment_time[index])),
+            "min_tension": _finite_or_none(float(self.min_tension[index])),
+            "rate_at_end": _finite_or_none(float(self.rate_at_end[index])),
         }
 
     def to_json(self) -> dict:
@@ -269,6 +285,10 @@ class MonteCarloResult:
             "outcomes": self.outcomes(),
             "failure_probability": self.failure_probability(),
             "quantiles": self.quantiles(),
+            "quantile_samples": {
+                name: int(np.sum(counted))
+                for name, counted in self.quantile_samples().items()
+            },
             "worst": self.worst(),
             "simulation_rate": _finite_or_none(self.simulation_rate),
             "wall_time": self.wall_time,
@@ -328,6 +348,46 @@ def _gather(outputs, samples: int, chunk: int, processes: int) -> list[np.ndarra
     return ordered
 
 
+class DispersionWarning(UserWarning):
+    """A dispersion whose draws cannot change the Monte-Carlo results (see
+    :func:`unread_dispersions`)."""
+
+
+#: Parameters the deployment run does not read: only the reaction load of eq. (9)
+#: (and the flight ejection balance, eq. (10)) do, and no Monte-Carlo failure mode
+#: counts the reaction load.
+_REACTION_LOAD_ONLY = ("mortar.stroke", "mortar.bore_area")
+
+
+def unread_dispersions(case: Case) -> tuple[tuple[str, str], ...]:
+    """The dispersed parameters that the run of ``case`` (its system) does not read,
+    each with the reason: another system's table, a mortar dimension that only the
+    reaction load uses, or the altitude in a constant atmosphere. Their draws
+    change no result; :func:`monte_carlo` warns about each
+    (:class:`DispersionWarning`)."""
+    from ._systems import SYSTEMS
+
+    system = case.deployment.system
+    unread = []
+    for d in case.dispersions:
+        table = d.parameter.split(".")[0]
+        if table in SYSTEMS and table != system:
+            reason = f"the {system} system does not read [{table}]"
+        elif system == "mortar" and d.parameter in _REACTION_LOAD_ONLY:
+            reason = (
+                "only the reaction load (eq. (9)) reads it, and no failure mode "
+                "counts the reaction load"
+            )
+        elif d.parameter == "flight.altitude" and type(case.atmosphere).model == (
+            "constant"
+        ):
+            reason = "the atmosphere is constant: the altitude changes nothing"
+        else:
+            continue
+        unread.append((d.parameter, reason))
+    return tuple(unread)
+
+
 def monte_carlo(
     case: Case,
     samples: int,
@@ -368,6 +428,12 @@ def monte_carlo(
         case = case.with_system(system)
     if not case.dispersions:
         raise ValueError("the case has no [[dispersions]] to draw from")
+    for path, reason in unread_dispersions(case):
+        warnings.warn(
+            f"dispersion of {path} changes no result: {reason}",
+            DispersionWarning,
+            stacklevel=2,
+        )
     devices = list(jax.local_devices() if devices is None else devices)
     chunk = -(-min(chunk_size, samples) // len(devices)) * len(devices)
     mesh = Mesh(np.array(devices), ("samples",))

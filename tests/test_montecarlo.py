@@ -5,11 +5,13 @@ reference model), Wilson interval coverage, and the ``montecarlo`` command."""
 
 import json
 import os
+import re
 import subprocess
 import sys
 import tomllib
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 from reference import reference_simulate
@@ -150,6 +152,66 @@ def test_truncated_normal_draws_stay_in_range_and_follow_scipy(default_dict):
     s = np.sqrt(np.log1p(0.3**2))
     assert stats.kstest(k, stats.lognorm(s, scale=0.10).cdf).pvalue > 1e-3
     assert np.std(k) / np.mean(k) == pytest.approx(0.3, rel=0.05)
+
+
+@pytest.mark.parametrize(
+    ("a", "b"),
+    [
+        (60.0, 160.0),  # the issue's example: Phi is 1 on the whole interval
+        (-160.0, -60.0),
+        (30.0, 31.0),
+        (5.0, 6.0),
+        (-40.0, -39.0),
+        (50.0, np.inf),
+        (-np.inf, -50.0),
+        (-1.0, 1.0),
+        (-8.0, 2.0),
+        (2.0, np.inf),
+    ],
+)
+def test_truncated_normal_quantiles_far_in_the_tail(a, b):
+    # Issue 13, class 8: nominal 0.004, std 1e-4, bounds [0.01, 0.02] put every draw
+    # at the upper bound. The inverse CDF against scipy's truncnorm, in standardised
+    # units (measured agreement 5e-12 at [30, 31], 1e-13 elsewhere; scipy itself
+    # loses digits near u = 1 on wide intervals, so u stays within 1e-9 of 1).
+    mean, std = 0.004, 1e-4
+    low, high = mean + std * a, mean + std * b
+    dispersion = dj.TruncatedNormalDispersion("atmosphere.density", std, low, high)
+    u = np.array([1e-12, 1e-6, 0.01, 0.1, 0.3, 0.5, 0.7, 0.9, 0.99, 1 - 1e-9])
+    draw = jax.vmap(lambda x: dispersion.draw(x, mean, -np.inf, np.inf))
+    z = (np.asarray(draw(u)) - mean) / std
+    np.testing.assert_allclose(z, stats.truncnorm.ppf(u, a, b), rtol=0, atol=1e-10)
+    assert np.all(np.diff(z) > 0)  # strictly increasing in u: no pile-up at a bound
+
+
+def test_truncated_normal_far_tail_draws_follow_scipy(default_dict):
+    case = _case_with(
+        default_dict,
+        {
+            "parameter": "atmosphere.density",
+            "distribution": "truncated_normal",
+            "std": 1e-4,
+            "low": 0.01,
+            "high": 0.02,
+        },
+    )
+    density = dj.draw_samples(case, np.arange(5000), seed=5)["atmosphere.density"]
+    expected = stats.truncnorm(60.0, 160.0, loc=0.004, scale=1e-4)
+    assert density.min() >= 0.01 and density.max() < 0.0101  # mean 0.0100017
+    assert stats.kstest(density, expected.cdf).pvalue > 1e-3
+    # The derivative of a draw with respect to the dispersion's settings is finite
+    # there too (the far-tail branch is differentiable), checked by differences.
+    dispersion = dj.TruncatedNormalDispersion("atmosphere.density", 1e-4, 0.01, 0.02)
+
+    def drawn(std):
+        return dj.TruncatedNormalDispersion("atmosphere.density", std, 0.01, 0.02).draw(
+            0.3, 0.004, 0.0, np.inf
+        )
+
+    h = 1e-9
+    fd = (drawn(1e-4 + h) - drawn(1e-4 - h)) / (2 * h)
+    assert float(jax.grad(drawn)(1e-4)) == pytest.approx(float(fd), rel=1e-5)
+    assert dispersion.draw(0.3, 0.004, 0.0, np.inf) == drawn(1e-4)
 
 
 def test_known_failure_probability_is_inside_the_interval(default_dict):
@@ -321,3 +383,60 @@ def test_failure_probability_sensitivity(default_dict):
     counted = dj.monte_carlo(case, n, seed=seed).failure_probability()
     for mode, smoothed in result["smoothed"].items():
         assert smoothed == pytest.approx(counted[mode]["estimate"], abs=0.05), mode
+
+
+def test_every_sample_failing_gives_valid_statistics(tmp_path):
+    # Issue 13, class 8: a rocket too weak to move the pack (10 N) stalls every
+    # sample at t = 0. No deployment time exists: the quantiles are null in JSON
+    # and "-" in the text, not NaN nor the 0 s at which the runs stopped.
+    text = DISPERSED.read_text().replace('system = "mortar"', 'system = "rocket"')
+    text = re.sub(r"(\[rocket\][^\[]*?thrust = )[0-9.e+]+", r"\g<1>10.0", text)
+    weak = tmp_path / "weak.toml"
+    weak.write_text(text)
+    with pytest.warns(dj.DispersionWarning, match="mortar.ejection_velocity"):
+        result = dj.monte_carlo(dj.load_case(weak), 24, seed=2, chunk_size=8)
+    assert result.outcomes()["stall"] == 24
+    quantiles = result.quantiles()
+    assert all(v is None for v in quantiles["deployment_time"].values())
+    assert all(v is None for v in quantiles["rate_at_end"].values())
+    # The lowest tension until the stall exists: quantiles over every sample.
+    assert quantiles["min_tension"]["p50"] == pytest.approx(
+        np.median(result.min_tension), rel=1e-12
+    )
+    run = subprocess.run(
+        [sys.executable, "-m", "deployjax", "montecarlo", str(weak), "-n", "24"]
+        + ["--chunk-size", "8", "--seed", "2", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)  # valid JSON: no NaN
+    assert out["quantiles"]["deployment_time"]["p50"] is None
+    assert out["quantile_samples"] == {
+        "min_tension": 24,
+        "deployment_time": 0,
+        "rate_at_end": 0,
+    }
+    assert out["failure_probability"]["stall"]["failures"] == 24
+    # The mortar's ejection velocity is dispersed but the rocket never reads it.
+    assert "warning: dispersion of mortar.ejection_velocity changes no result" in (
+        run.stderr
+    )
+    assert "Traceback" not in run.stderr and run.stderr.count("warning:") == 1
+
+
+def test_dispersions_the_run_does_not_read_are_named(dispersed, default_dict):
+    assert dj.unread_dispersions(dispersed) == ()
+    for system, parameter, reason in (
+        ("mortar", "rocket.thrust", "does not read [rocket]"),
+        ("drogue", "mortar.ejection_velocity", "does not read [mortar]"),
+        ("mortar", "mortar.stroke", "only the reaction load"),
+        ("mortar", "flight.altitude", "the atmosphere is constant"),
+    ):
+        entry = {"parameter": parameter, "distribution": "normal", "relative_std": 0.1}
+        case = _case_with(default_dict, entry).with_system(system)
+        ((path, why),) = dj.unread_dispersions(case)
+        assert path == parameter and reason in why
+        with pytest.warns(dj.DispersionWarning, match=re.escape(parameter)):
+            dj.monte_carlo(case, 2, chunk_size=2)
