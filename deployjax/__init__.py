@@ -61,8 +61,8 @@ from ._groundtest import resistance_from_motion as resistance_from_motion
 from ._groundtest import simulate_ground_test as simulate_ground_test
 from ._groundtest import two_point_solution as two_point_solution
 from ._montecarlo import FAILURE_MODES as FAILURE_MODES
-from ._montecarlo import DispersionWarning as DispersionWarning
 from ._montecarlo import SMOOTHING as SMOOTHING
+from ._montecarlo import DispersionWarning as DispersionWarning
 from ._montecarlo import MonteCarloResult as MonteCarloResult
 from ._montecarlo import draw_samples as draw_samples
 from ._montecarlo import failure_sensitivity as failure_sensitivity
