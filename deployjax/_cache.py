@@ -48,7 +48,48 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     jax.config.update("jax_compilation_cache_dir", str(directory))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    _replace_damaged_entries()
     return directory
+
+
+#: The start of JAX's warning about an entry it cannot read (the command line shows
+#: it as one line).
+DAMAGED_ENTRY_WARNING = "Error reading persistent compilation cache entry"
+
+
+def _replace_damaged_entries() -> None:
+    """Make a damaged entry of JAX's compilation cache be replaced, once.
+
+    JAX warns when it cannot read an entry (truncated by a full disk, written by
+    another version...) and compiles anew, but never writes over an existing key
+    (``LRUCache.put``), so the warning came back in every later process. Here an
+    entry that fails to load is removed after the failure, so the compilation that
+    follows writes a good one. (A wrapper of ``compilation_cache``'s reader, the one
+    function ``compiler._cache_read`` calls; if a JAX version lacks it, nothing is
+    changed.)"""
+    try:
+        from jax._src import compilation_cache
+    except ImportError:
+        return
+    read = getattr(compilation_cache, "get_executable_and_time", None)
+    if read is None or getattr(read, "_replaces_damaged_entries", False):
+        return
+
+    def get_executable_and_time(cache_key, *args, **kwargs):
+        try:
+            return read(cache_key, *args, **kwargs)
+        except Exception:
+            directory = jax.config.jax_compilation_cache_dir
+            if directory and "/" not in cache_key and cache_key:
+                for suffix in ("-cache", "-atime"):
+                    try:
+                        (Path(directory) / f"{cache_key}{suffix}").unlink()
+                    except OSError:
+                        pass
+            raise
+
+    get_executable_and_time._replaces_damaged_entries = True
+    compilation_cache.get_executable_and_time = get_executable_and_time
 
 
 def store_directory() -> Path | None:

@@ -5,6 +5,7 @@ import json
 import os
 import sys
 import warnings
+from pathlib import Path
 
 from ._systems import SYSTEMS
 
@@ -81,17 +82,22 @@ def _check_outputs(files, *, inputs=(), plots=(), directories=()) -> None:
         raise _BadInput(str(error)) from None
 
 
-def _write_outputs(command: str, writers) -> int:
+def _write_outputs(
+    command: str, writers, directories: tuple[str, ...] = ("--report",)
+) -> int:
     """Write the outputs after the result was printed: ``writers`` is a list of
     (option, path, function); a write that fails anyway (the disk filled up, a
     permission changed) is one line on stderr and exit status 1, the others are
-    still written."""
+    still written. Each output is written under a temporary name beside it and
+    moved into place when complete (``directories``: options whose output is a
+    folder of files, moved file by file), so an interrupted or failed write leaves
+    no partial file."""
     status = 0
     for option, path, write in writers:
         if path is None:
             continue
         try:
-            write(path)
+            _write_in_place(Path(path), write, directory=option in directories)
         except OSError as error:
             reason = error.strerror or str(error)
             print(
@@ -100,6 +106,42 @@ def _write_outputs(command: str, writers) -> int:
             )
             status = _EXIT_NO_RESULT
     return status
+
+
+def _write_in_place(path: Path, write, directory: bool) -> None:
+    """``write(temporary)`` then move the temporary into ``path``; the temporary is
+    removed if anything (an error, Ctrl-C) interrupts."""
+    import shutil
+    import stat
+
+    path = Path(os.path.realpath(path))  # through a link: its target is replaced
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        mode = None
+    if mode is not None and not (
+        stat.S_ISDIR(mode) if directory else stat.S_ISREG(mode)
+    ):
+        write(str(path))  # a device or a pipe (/dev/stdout, /dev/null): as it is
+        return
+    # The suffix is kept: matplotlib takes a plot's format from it.
+    temporary = path.with_name(f".{path.name}.partial-{os.getpid()}{path.suffix}")
+    try:
+        if directory:
+            temporary.mkdir()
+        write(str(temporary))
+        if not directory:
+            os.replace(temporary, path)
+            return
+        path.mkdir(parents=True, exist_ok=True)
+        for item in sorted(temporary.iterdir()):
+            os.replace(item, path / item.name)
+        temporary.rmdir()
+    finally:
+        if directory and temporary.is_dir():
+            shutil.rmtree(temporary, ignore_errors=True)
+        elif not directory and temporary.exists():
+            temporary.unlink(missing_ok=True)
 
 
 def _result_json(result) -> dict:
@@ -833,9 +875,15 @@ def _one_line_warning(command: str):
     default = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
+        from ._cache import DAMAGED_ENTRY_WARNING
         from ._montecarlo import DispersionWarning
 
-        if not issubclass(category, DispersionWarning):
+        if str(message).startswith(DAMAGED_ENTRY_WARNING):
+            message = (
+                "a damaged entry of the compilation cache was removed and is being "
+                f"rebuilt ({str(message).splitlines()[0][:200]})"
+            )
+        elif not issubclass(category, DispersionWarning):
             return default(message, category, filename, lineno, file, line)
         import jax
 
@@ -845,23 +893,32 @@ def _one_line_warning(command: str):
     return show
 
 
+#: Exit status of a command interrupted by Ctrl-C (128 + SIGINT, as shells report).
+_EXIT_INTERRUPTED = 130
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``deployjax`` console script."""
-    parser = _parser()
-    args = parser.parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)
-    from ._cache import enable_compilation_cache
-
-    enable_compilation_cache()
+    command = "deployjax"
     try:
+        parser = _parser()
+        args = parser.parse_args(argv)
+        command = f"deployjax {args.command}"
+        args.argv = list(sys.argv[1:] if argv is None else argv)
+        from ._cache import enable_compilation_cache
+
+        enable_compilation_cache()
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning(args.command)
             return args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C: one line; no output was left half written
+        print(f"\n{command}: interrupted", file=sys.stderr)
+        return _EXIT_INTERRUPTED
     except BrokenPipeError:  # e.g. `deployjax sensitivities | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except _BadInput as error:
-        print(f"deployjax {args.command}: error: {error}", file=sys.stderr)
+        print(f"{command}: error: {error}", file=sys.stderr)
         return _EXIT_BAD_INPUT
 
 

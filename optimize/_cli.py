@@ -70,6 +70,27 @@ class _Progress:
             refresh=False,
         )
 
+    def verification(self, system: str, done: int, total: int) -> None:
+        """A robust design's verifying Monte-Carlo run: samples done of total."""
+        from tqdm import tqdm
+
+        key = f"verify {system}"
+        if key not in self.bars or self.bars[key].total != total or done < (
+            self.bars[key].n
+        ):
+            if key in self.bars:
+                self.bars[key].close()
+            self.bars[key] = tqdm(
+                total=total,
+                desc=f"verifying {system}",
+                unit="sample",
+                leave=False,
+                disable=None,
+                file=sys.stderr,
+            )
+        bar = self.bars[key]
+        bar.update(done - bar.n)
+
     def close(self) -> None:
         for bar in self.bars.values():
             bar.close()
@@ -171,6 +192,9 @@ def _cmd_optimize(args, context) -> int:
             failure_probability=_chance(args),
             max_iterations=args.max_iterations,
             callback=lambda it: progress(system, it),
+            verification_callback=lambda done, total: progress.verification(
+                system, done, total
+            ),
         )
     except ValueError as error:
         raise context.BadInput(str(error)) from None
@@ -214,6 +238,7 @@ def _cmd_trade(args, context) -> int:
             failure_probability=_chance(args),
             max_iterations=args.max_iterations,
             callback=progress,
+            verification_callback=progress.verification,
         )
     except ValueError as error:
         raise context.BadInput(str(error)) from None

@@ -218,6 +218,7 @@ def optimize_design(
     max_step: float = 0.2,
     tolerance: float = 1e-6,
     callback: Callable[[Iteration], None] | None = None,
+    verification_callback: Callable[[int, int], None] | None = None,
 ) -> OptimizedDesign:
     """The lightest design of ``system`` that meets the case's ``[constraints]``, or
     with ``failure_probability``, the lightest whose probability of failure under
@@ -248,6 +249,8 @@ def optimize_design(
             scaled violation and relative change of the objective between multiplier
             updates.
         callback: called with every :class:`Iteration` (progress bars).
+        verification_callback: robust design: called with (samples done, samples)
+            during each verifying Monte-Carlo run (progress bars).
 
     See the module docstring for the method. Compiles once per case structure and
     set of design variables (about 6-10 s on a 2-core CPU), then runs about 2-4 ms per
@@ -269,6 +272,7 @@ def optimize_design(
         problem = DesignProblem(case, tuple(variables))
     else:
         problem = RobustProblem(case, tuple(variables), failure_probability)
+        problem.verification_callback = verification_callback
     start = dict(start or {})
     unknown = set(start) - set(problem.paths)
     if unknown:

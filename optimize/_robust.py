@@ -171,6 +171,8 @@ class RobustProblem(DesignProblem):
         self.coarse_draws = coarse if self.draws > 2 * chunk else self.draws
         self.scales = np.array([1.0, float(case.constraints.max_reaction_load)])
         self._last_surrogate = None
+        #: Called with (samples done, samples) during each verification run.
+        self.verification_callback = None
 
     def surrogate(self, z) -> tuple[float, np.ndarray]:
         """The smoothed failure probability over the fixed draws at z, and its
@@ -229,7 +231,9 @@ class RobustProblem(DesignProblem):
         designed = set_parameters(self.dispersed, self.design(z))
         samples = self.chance.samples_to_verify
         seed = self.chance.seed_to_verify + round_
-        run = monte_carlo(designed, samples, seed=seed)
+        run = monte_carlo(
+            designed, samples, seed=seed, callback=self.verification_callback
+        )
         probability = run.failure_probability()
         low, high = probability["any"]["ci95"]
         required = self.chance.failure_probability

@@ -239,6 +239,7 @@ def trade_study(
     *,
     systems: Sequence[str] | None = None,
     callback: Callable[[str, Iteration], None] | None = None,
+    verification_callback: Callable[[str, int, int], None] | None = None,
     starts: dict[str, dict[str, float]] | None = None,
     **options,
 ) -> TradeStudy:
@@ -250,6 +251,8 @@ def trade_study(
         systems: the systems to compare (default: every system the case has a table
             for).
         callback: called with (system, :class:`Iteration`) at every iteration.
+        verification_callback: robust designs: called with (system, samples done,
+            samples) during each verifying Monte-Carlo run.
         starts: optional starting designs by system (as ``optimize_design``'s
             ``start``).
         **options: passed to :func:`optimize_design`.
@@ -270,11 +273,17 @@ def trade_study(
     designs = {}
     for system in systems:
         step = None if callback is None else (lambda it, s=system: callback(s, it))
+        verify = (
+            None
+            if verification_callback is None
+            else (lambda done, total, s=system: verification_callback(s, done, total))
+        )
         designs[system] = optimize_design(
             case,
             system=system,
             start=(starts or {}).get(system),
             callback=step,
+            verification_callback=verify,
             **options,
         )
     chosen, reasons = recommend(designs)

@@ -1,8 +1,10 @@
 """The command line: outputs, --help, and bad input (exit status 2, no traceback)."""
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -263,3 +265,122 @@ def test_bad_numeric_options_exit_2(command, message):
     assert done.returncode == 2, (done.returncode, done.stderr)
     assert message in done.stderr and "Traceback" not in done.stderr
     assert done.stdout == ""
+
+
+def test_ctrl_c_exits_130_with_one_line_and_no_partial_output(tmp_path):
+    # Issue 13, class 10: Ctrl-C printed a KeyboardInterrupt traceback. A long run
+    # (3e6 samples, about a minute) interrupted after 8 s: exit 130, one line, and
+    # none of its outputs (nor a temporary of them) exists.
+    import signal
+    import time
+
+    # The command as a terminal runs it: a background job may inherit an ignored
+    # SIGINT, so Python's own handler is installed first.
+    start = (
+        "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)"
+        "; from deployjax._cli import main; sys.exit(main(sys.argv[1:]))"
+    )
+    process = subprocess.Popen(
+        [sys.executable, "-c", start, "montecarlo", "-n", "3000000"]
+        + ["--samples", str(tmp_path / "s.csv"), "--plot", str(tmp_path / "p.png")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(8.0)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert err.strip() == "deployjax montecarlo: interrupted"
+    assert out == "" and list(tmp_path.iterdir()) == []
+
+
+def test_an_interrupted_write_leaves_no_partial_file(tmp_path):
+    # Outputs are written under a temporary name and moved into place when
+    # complete: a write interrupted half-way (Ctrl-C, or a failure) leaves nothing.
+    from deployjax._cli import _write_outputs
+
+    def half_then_interrupt(path):
+        with open(path, "w") as file:
+            file.write("index,status\n0,")
+        raise KeyboardInterrupt
+
+    def half_then_full_disk(path):
+        with open(path, "w") as file:
+            file.write("index,status\n0,")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(KeyboardInterrupt):
+        _write_outputs("x", [("--csv", str(tmp_path / "a.csv"), half_then_interrupt)])
+    assert list(tmp_path.iterdir()) == []
+    status = _write_outputs(
+        "x", [("--csv", str(tmp_path / "a.csv"), half_then_full_disk)]
+    )
+    assert status == 1 and list(tmp_path.iterdir()) == []
+    # A folder output (--report) is complete or absent too; an existing one keeps
+    # its other files, and a completed write replaces what it names.
+    report = tmp_path / "report"
+    report.mkdir()
+    (report / "old.txt").write_text("kept")
+
+    def folder(path):
+        (Path(path) / "trade.md").write_text("# Trade study")
+        (Path(path) / "trade.json").write_text("{}")
+
+    assert _write_outputs("x", [("--report", str(report), folder)]) == 0
+    assert sorted(p.name for p in report.iterdir()) == [
+        "old.txt",
+        "trade.json",
+        "trade.md",
+    ]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+    # A link keeps pointing where it did (its target is replaced), and a device
+    # is written as it is, never replaced by a file (/dev/null stays a device).
+    import stat
+
+    target, link = tmp_path / "target.csv", tmp_path / "link.csv"
+    target.write_text("old")
+    link.symlink_to(target)
+
+    def complete(path):
+        Path(path).write_text("new")
+
+    assert _write_outputs("x", [("--csv", str(link), complete)]) == 0
+    assert link.is_symlink() and target.read_text() == "new"
+    assert _write_outputs("x", [("--csv", "/dev/null", complete)]) == 0
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
+    # Issue 13, class 10: JAX warns about an entry it cannot read and never writes
+    # over it, so the warning came back in every later run. Now: one warning (one
+    # line), then the rebuilt entry is read silently.
+    import os
+
+    env = {**os.environ, "DEPLOYJAX_CACHE_DIR": str(tmp_path)}
+
+    def simulate_json():
+        return subprocess.run(
+            [sys.executable, "-m", "deployjax", "simulate", "--json"],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env=env,
+        )
+
+    first = simulate_json()
+    assert first.returncode == 0 and first.stderr == ""
+    entries = list(tmp_path.glob("*-cache"))
+    assert entries
+    for entry in entries:
+        entry.write_bytes(b"damaged")
+    stderrs = []
+    for _ in range(3):
+        for stored in (tmp_path / "exported").glob("*"):
+            stored.unlink()  # so that the run reads JAX's cache, not deployjax's
+        run = simulate_json()
+        assert run.returncode == 0 and run.stdout == first.stdout
+        stderrs.append(run.stderr)
+    assert stderrs[0].count("\n") == 1 and "warning: a damaged entry" in stderrs[0]
+    assert stderrs[1:] == ["", ""]
+    assert all(entry.stat().st_size > 1000 for entry in tmp_path.glob("*-cache"))

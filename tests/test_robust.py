@@ -35,10 +35,17 @@ def _strong(case):
     return dj.set_parameter(case, "constraints.max_reaction_load", 60000.0)
 
 
+#: (samples done, samples) reported during the design's verification runs.
+VERIFICATION_PROGRESS: list[tuple[int, int]] = []
+
+
 @pytest.fixture(scope="module")
 def design():
     return optimize_design(
-        _strong(DISPERSED), system="mortar", failure_probability=CHANCE
+        _strong(DISPERSED),
+        system="mortar",
+        failure_probability=CHANCE,
+        verification_callback=lambda *p: VERIFICATION_PROGRESS.append(p),
     )
 
 
@@ -93,6 +100,9 @@ def test_verification_is_an_independent_monte_carlo(design):
     assert check["verdict"] == expected
     # The result the optimizer aims for: confirmed, and not wastefully far below P.
     assert check["verdict"] == "confirmed"
+    # Its progress was reported (a long phase: up to 10^7 samples), ending complete.
+    assert VERIFICATION_PROGRESS and VERIFICATION_PROGRESS[-1] == (2048, 2048)
+    assert all(0 < done <= total == 2048 for done, total in VERIFICATION_PROGRESS)
     assert check["estimate"] > 0.25 * CHANCE.failure_probability
 
 
