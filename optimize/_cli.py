@@ -75,8 +75,10 @@ class _Progress:
         from tqdm import tqdm
 
         key = f"verify {system}"
-        if key not in self.bars or self.bars[key].total != total or done < (
-            self.bars[key].n
+        if (
+            key not in self.bars
+            or self.bars[key].total != total
+            or done < (self.bars[key].n)
         ):
             if key in self.bars:
                 self.bars[key].close()
