@@ -300,17 +300,20 @@ def test_an_interrupted_write_leaves_no_partial_file(tmp_path):
     # complete: a write interrupted half-way (Ctrl-C, or a failure) leaves nothing.
     from deployjax._cli import _write_outputs
 
+    class Interrupted(BaseException):  # as KeyboardInterrupt, not an Exception
+        pass
+
     def half_then_interrupt(path):
         with open(path, "w") as file:
             file.write("index,status\n0,")
-        raise KeyboardInterrupt
+        raise Interrupted
 
     def half_then_full_disk(path):
         with open(path, "w") as file:
             file.write("index,status\n0,")
         raise OSError(28, "No space left on device")
 
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(Interrupted):
         _write_outputs("x", [("--csv", str(tmp_path / "a.csv"), half_then_interrupt)])
     assert list(tmp_path.iterdir()) == []
     status = _write_outputs(
@@ -384,3 +387,82 @@ def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
     assert stderrs[0].count("\n") == 1 and "warning: a damaged entry" in stderrs[0]
     assert stderrs[1:] == ["", ""]
     assert all(entry.stat().st_size > 1000 for entry in tmp_path.glob("*-cache"))
+
+
+#: Valid values of flight-velocity's required options (each replaced in turn).
+FLIGHT_VELOCITY = {
+    "--ground-pack-weight": "300",
+    "--flight-pack-weight": "300",
+    "--vehicle-weight": "8000",
+    "--ground-velocity": "40",
+    "--ground-pressure": "101325",
+    "--flight-pressure": "300",
+    "--bore-area": "0.07",
+    "--stroke": "0.6",
+}
+#: Values no numeric option accepts.
+#: ("-1": no option takes a negative value.)
+NOT_NUMBERS = ("abc", "", "nan", "inf", "-inf", "1e999", "-1e999", "0x10", "1,5", "-1")
+
+
+def _value_options():
+    """(command, option) for every option of every command that takes a value
+    other than a file name, read from the parser itself (a new option is fuzzed
+    without editing this test)."""
+    import argparse
+
+    from deployjax._cli import _parser
+
+    parser = _parser()
+    commands = next(
+        a for a in parser._actions if isinstance(a, argparse._SubParsersAction)
+    )
+    files = {"--plot", "--csv", "--samples", "--report"}
+    for command, sub in commands.choices.items():
+        for action in sub._actions:
+            if not action.option_strings or action.nargs == 0:
+                continue
+            option = action.option_strings[-1]
+            if option not in files and action.choices is None and option != "--help":
+                yield command, option
+
+
+def test_fuzz_every_value_option_with_bad_values(capsys):
+    # Issue 13: no traceback for any input. Each value option of each command with
+    # each non-number: exit 2 and one line naming the option, before any work.
+    tried = 0
+    for command, option in _value_options():
+        base = [command]
+        if command == "flight-velocity":
+            base += [
+                a for k, v in FLIGHT_VELOCITY.items() if k != option for a in (k, v)
+            ]
+        for value in NOT_NUMBERS:
+            if option in ("--variable", "--sweep") and value == "abc":
+                continue  # a name, not a number: refused below by its own rule
+            try:
+                status = main([*base, option, value])
+            except SystemExit as exit_:  # argparse's own refusal
+                status = exit_.code
+            out, err = capsys.readouterr()
+            lines = [line for line in err.splitlines() if not line.startswith(" ")]
+            assert status == 2, (command, option, value, err)
+            assert "Traceback" not in err and out == "", (command, option, value)
+            assert option.lstrip("-") in lines[-1] or "--" not in option, (
+                command,
+                option,
+                value,
+                err,
+            )
+            tried += 1
+    assert tried >= 200  # the options exist: the fuzz is not empty
+    for args, message in (
+        (["minimum", "--variable", "abc"], "--variable"),
+        (["trade", "--sweep", "abc"], "--sweep"),
+        (["simulate", "--system", "rockets"], "--system"),
+    ):
+        try:
+            status = main(args)
+        except SystemExit as exit_:
+            status = exit_.code
+        assert status == 2 and message in capsys.readouterr().err, args
