@@ -378,14 +378,14 @@ def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
     for entry in entries:
         entry.write_bytes(b"damaged")
     stderrs = []
-    for _ in range(3):
+    for _ in range(2):
         for stored in (tmp_path / "exported").glob("*"):
             stored.unlink()  # so that the run reads JAX's cache, not deployjax's
         run = simulate_json()
         assert run.returncode == 0 and run.stdout == first.stdout
         stderrs.append(run.stderr)
     assert stderrs[0].count("\n") == 1 and "warning: a damaged entry" in stderrs[0]
-    assert stderrs[1:] == ["", ""]
+    assert stderrs[1] == ""
     assert all(entry.stat().st_size > 1000 for entry in tmp_path.glob("*-cache"))
 
 

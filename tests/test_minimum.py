@@ -183,22 +183,26 @@ def test_bounds_and_where_they_come_from(default_dict):
     mass = float(default_dict["vehicle"]["mass"])
     # No bounds of its own: a decade either side of the case's value, not the
     # mortar's 1..200 m/s.
-    derived = minimum_design(case, variable="vehicle.mass", sensitivities=False)
+    # (grid=4: only the bounds are checked here, except for the last two designs.)
+    derived = minimum_design(case, variable="vehicle.mass", sensitivities=False, grid=4)
     assert derived.bounds == (mass / 10, mass * 10)
     assert derived.bounds_source == "derived"
     # ... clipped to the physical range (bag.wake_factor <= 1.5).
     wake = float(default_dict["bag"]["wake_factor"])
     clipped = minimum_design(
-        case.with_system("drogue"), variable="bag.wake_factor", sensitivities=False
+        case.with_system("drogue"),
+        variable="bag.wake_factor",
+        sensitivities=False,
+        grid=4,
     )
     assert clipped.bounds == (wake / 10, min(10 * wake, 1.5))
     # The system's own, the case's override, one bound given, both given.
-    assert minimum_design(case, sensitivities=False).bounds == (1.0, 200.0)
+    assert minimum_design(case, sensitivities=False, grid=4).bounds == (1.0, 200.0)
     entry = {"parameter": "mortar.ejection_velocity", "low": 2.0, "high": 150.0}
     overridden = dj.case_from_dict({**default_dict, "optimize": {"variables": [entry]}})
     from_case = minimum_design(overridden, sensitivities=False)
     assert (from_case.bounds, from_case.bounds_source) == ((2.0, 150.0), "case")
-    one = minimum_design(case, bounds=(None, 120.0), sensitivities=False)
+    one = minimum_design(case, bounds=(None, 120.0), sensitivities=False, grid=4)
     assert (one.bounds, one.bounds_source) == ((1.0, 120.0), "system+given")
     both = minimum_design(case, bounds=(5.0, 120.0), sensitivities=False)
     assert (both.bounds, both.bounds_source) == ((5.0, 120.0), "given")

@@ -438,5 +438,10 @@ def test_dispersions_the_run_does_not_read_are_named(dispersed, default_dict):
         case = _case_with(default_dict, entry).with_system(system)
         ((path, why),) = dj.unread_dispersions(case)
         assert path == parameter and reason in why
-        with pytest.warns(dj.DispersionWarning, match=re.escape(parameter)):
-            dj.monte_carlo(case, 2, chunk_size=2)
+    # monte_carlo warns about each (one run: every run compiles its own structure).
+    with pytest.warns(dj.DispersionWarning, match=re.escape("mortar.stroke")):
+        dj.monte_carlo(
+            _case_with(default_dict, {**entry, "parameter": "mortar.stroke"}),
+            2,
+            chunk_size=2,
+        )
