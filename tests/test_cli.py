@@ -146,6 +146,12 @@ BAD_CASES = {
     "wake factor": ("wake_factor = 0.3", "wake_factor = 3.0", "bag.wake_factor"),
     "missing stroke": ("stroke = 0.6", "", "stroke"),
     "syntax": ("[bag]", "[bag", "TOML"),
+    # rtol = 1 printed a vehicle speeding up from 450 to 648 m/s (issue 13, class 6).
+    "loose rtol": (
+        "time_limit = 20.0 ",
+        "rtol = 1.0\ntime_limit = 20.0 ",
+        "simulation.rtol: must be in [1e-14, 0.001], got 1.0",
+    ),
 }
 
 
