@@ -448,3 +448,55 @@ def reference_simulate(
         "solutions": solutions,
         "burn_time": m.burn_time if m.system == "rocket" else None,
     }
+
+
+def set_path(case: dict, path: str, value: float) -> None:
+    """Set the value at a parameter path (``"parachute.sections[0].friction"``) of
+    a case-file dict, in place."""
+    import re
+
+    *head, last = [int(t) if t.isdigit() else t for t in re.findall(r"\w+", path)]
+    for token in head:
+        case = case[token]
+    case[last] = value
+
+
+def reference_monte_carlo(case: dict, samples: dict, system: str | None = None):
+    """Each drawn sample (``samples``: path -> values) through
+    :func:`reference_simulate`, and its failures by the rule the README states
+    (written here again, not taken from deployjax): ``slack`` when the minimum T_V
+    is below ``constraints.min_tension``, ``stall``, ``late`` (time limit, or full
+    stretch after ``max_deployment_time``), ``any`` of those.
+
+    Returns a dict of numpy arrays: ``status`` (strings), ``min_tension``,
+    ``deployment_time``, and one boolean array per failure mode."""
+    import copy
+
+    paths = list(samples)
+    count = len(samples[paths[0]])
+    limits = case.get("constraints", {})
+    required = limits.get("min_tension", 0.0)
+    latest = limits.get("max_deployment_time", 2.0)
+    status, tension, time = [], [], []
+    for i in range(count):
+        sample = copy.deepcopy(case)
+        for path in paths:
+            set_path(sample, path, float(samples[path][i]))
+        run = reference_simulate(sample, system)
+        status.append(run["status"])
+        tension.append(run["min_tension"])
+        time.append(run["deployment_time"])
+    status = np.array(status)
+    tension, time = np.array(tension), np.array(time)
+    slack = tension < required
+    stall = status == "stall"
+    late = (status == "time_limit") | ((status == "full_stretch") & (time > latest))
+    return {
+        "status": status,
+        "min_tension": tension,
+        "deployment_time": time,
+        "slack": slack,
+        "stall": stall,
+        "late": late,
+        "any": slack | stall | late,
+    }

@@ -38,7 +38,9 @@ def test_mortar_required_ejection_velocity(default_dict):
         60.0,
     )
     assert design.binding == "min_tension"
-    assert design.value == pytest.approx(expected, rel=1e-6)
+    # Measured agreement 6.4e-9 (the engine's default tolerances, 1e-8, against the
+    # reference's 1e-11): tolerance 5e-8, a factor of 8 (was 1e-6).
+    assert design.value == pytest.approx(expected, rel=5e-8)
     assert abs(design.margins["min_tension"]) < 1e-4
     assert not design.feasible and design.violated == ("reaction_load",)
     # Just below the minimum the plain simulation has slack lines.
@@ -72,7 +74,8 @@ def test_drogue_minimum_is_bound_by_deployment_time(default_dict):
         6.0,
     )
     assert design.binding == "deployment_time" and design.feasible
-    assert design.value == pytest.approx(expected, rel=1e-6)
+    # Measured 8.8e-10: tolerance 1e-8, a factor of 11 (was 1e-6).
+    assert design.value == pytest.approx(expected, rel=1e-8)
 
 
 def _check_ift(case, variable, paths, rel=1e-4):
@@ -125,6 +128,27 @@ def test_rocket_minimum_and_lower_bound(default_dict):
     assert design.binding in ("min_tension", "full_stretch", "deployment_time")
     margin = design.margins[design.binding]
     assert abs(margin) < 1e-6 * max(1.0, abs(margin)) + 1e-6
+    # The independent model's root of the same margin (as for the mortar and the
+    # drogue): the smallest total impulse whose run meets the binding constraint.
+    reference_margin = {
+        "min_tension": lambda r: r["min_tension"],
+        "deployment_time": lambda r: 2.0 - r["deployment_time"],
+        "full_stretch": lambda r: (
+            r["rate_at_end"]
+            if r["status"] == "full_stretch"
+            else r["deployed_length"] - 42.0
+        ),
+    }[design.binding]
+    expected = _reference_minimum(
+        default_dict,
+        "rocket",
+        "rocket.total_impulse",
+        reference_margin,
+        0.9 * design.value,
+        1.1 * design.value,
+    )
+    # Measured 5.9e-10 (min_tension binds): tolerance 1e-8, a factor of 17.
+    assert design.value == pytest.approx(expected, rel=1e-8)
     # Starting the search above the minimum: the lower bound already meets everything.
     high = minimum_design(case, bounds=(design.value * 1.5, 1e5), sensitivities=False)
     assert high.binding == "lower_bound" and high.value == pytest.approx(

@@ -14,7 +14,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from reference import reference_simulate
+from reference import reference_monte_carlo, reference_simulate
 from scipy import stats
 from scipy.optimize import brentq
 
@@ -288,6 +288,24 @@ def test_montecarlo_cli_json_csv_and_plot(capsys, tmp_path):
         assert value["ci95"][0] <= value["estimate"] <= value["ci95"][1]
     assert set(out["quantiles"]) == {"min_tension", "deployment_time", "rate_at_end"}
     assert set(out["quantiles"]["min_tension"]) == {"p01", "p05", "p50", "p95", "p99"}
+    # The values, against the independent scipy model run on the same draws, with
+    # the failure rules written again in tests/reference.py.
+    case_dict = tomllib.loads(DISPERSED.read_text())
+    drawn = dj.draw_samples(dj.load_case(DISPERSED), np.arange(N), seed=3)
+    ref = reference_monte_carlo(case_dict, drawn)
+    for mode in ("any", "slack", "stall", "late"):
+        assert out["failure_probability"][mode]["failures"] == int(ref[mode].sum())
+    assert out["outcomes"]["full_stretch"] == int(
+        np.sum(ref["status"] == "full_stretch")
+    )
+    for key, q in (("p05", 0.05), ("p50", 0.5), ("p95", 0.95)):
+        # Measured over these 40 samples: each sample's minimum T_V within 4.2e-4 N
+        # of the reference's (6e-6 relative; the engine's rtol is 1e-8, but the
+        # tension is an acceleration, found by the tracking solver): a quantile
+        # can be off by no more. Tolerance 1e-3 N, a factor of 2.4.
+        assert out["quantiles"]["min_tension"][key] == pytest.approx(
+            np.quantile(ref["min_tension"], q), abs=1e-3
+        )
     header, *rows = csv_path.read_text().splitlines()
     parameters = [
         d["parameter"] for d in tomllib.loads(DISPERSED.read_text())["dispersions"]

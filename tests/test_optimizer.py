@@ -62,7 +62,10 @@ def test_agrees_with_exact_minimum(single_designs, system):
     exact = minimum_design(dj.case_from_dict(d), system=system, sensitivities=False)
     assert design.feasible and exact.feasible
     (value,) = design.design.values()
-    assert value == pytest.approx(exact.value, rel=5e-3)
+    # Measured: 6.4e-10 (mortar), 1.2e-8 (drogue), 6.5e-10 (rocket); the optimizer
+    # aims a hair inside the feasible side. Tolerance 1e-7, a factor of 8 over the
+    # worst (was 5e-3).
+    assert value == pytest.approx(exact.value, rel=1e-7)
     assert exact.binding in design.active
 
 
@@ -156,7 +159,8 @@ def test_bad_start_still_finds_a_feasible_design(
     assert all(m >= 0 for m in exact_margins(design.case).values())
     exact = minimum_design(case, system=system, sensitivities=False)
     (value,) = design.design.values()
-    assert value == pytest.approx(exact.value, rel=5e-3)
+    # Measured as from the case's start (6.4e-10, 1.2e-8): tolerance 1e-7 (was 5e-3).
+    assert value == pytest.approx(exact.value, rel=1e-7)
 
 
 def test_infeasible_within_bounds(strong_dict):
