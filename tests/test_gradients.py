@@ -1,4 +1,6 @@
-"""Gradients through the simulation against central finite differences, across
+"""Gradients through the simulation against central finite differences, for every
+parameter deployjax reports a derivative for (each system, and the mortar descending
+through the U.S. 1976 atmosphere), across
 section jumps and rocket burnout."""
 
 import equinox as eqx
@@ -7,36 +9,52 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from deployjax import case_from_dict, get_parameter, set_parameter, simulate
+from deployjax import (
+    case_from_dict,
+    case_to_dict,
+    default_case,
+    get_parameter,
+    parameter_paths,
+    set_parameter,
+    simulate,
+)
 from deployjax._sensitivity import DIFFERENTIABLE_OUTPUTS, result_jacobian
 from deployjax._simulate import canonical_case, simulate_case
 
 OUTPUTS = DIFFERENTIABLE_OUTPUTS
 
-COMMON = [
-    "parachute.sections[0].length",
-    "parachute.sections[1].length",
-    "parachute.sections[0].friction",
-    "parachute.sections[1].friction",
-    "parachute.sections[0].pressure_parameter",
-    "parachute.sections[1].pressure_parameter",
-    "parachute.sections[1].mass",
-    "bag.wake_factor",
-    "vehicle.mass",
-    "vehicle.drag_area",
-]
+#: Paths whose derivatives deployjax does not report (settings and requirements the
+#: run does not read).
+NOT_REPORTED = ("constraints.", "optimize.", "simulation.rtol", "simulation.atol")
+
+
+def _reported_paths(case, system):
+    return [
+        p
+        for p in parameter_paths(case.with_system(system))
+        if not p.startswith(NOT_REPORTED)
+    ]
+
+
+def _descending_us1976(d):
+    """The default case 45 degrees below the horizon in the U.S. Standard
+    Atmosphere 1976: density and pressure change with altitude along the run."""
+    d["atmosphere"] = {"model": "us1976"}
+    d["flight"]["flight_path_angle"] = -45.0
+    return d
+
+
+_DEFAULT = default_case()
+#: Every path deployjax reports a derivative for, for each system (the default rocket
+#: burns out at 0.5 s, mid-way through the lines: its impulse and thrust move
+#: burnout), and the mortar descending through the U.S. 1976 atmosphere.
 PARAMETERS = {
-    "mortar": ["mortar.ejection_velocity", *COMMON],
-    "drogue": ["drogue.drag_area", "drogue.wake_factor", "drogue.mass", *COMMON],
-    # The default rocket burns out at 0.5 s, mid-way through the lines: gradients with
-    # respect to the total impulse and thrust move burnout.
-    "rocket": [
-        "rocket.total_impulse",
-        "rocket.thrust",
-        "rocket.specific_impulse",
-        *COMMON,
-    ],
+    system: _reported_paths(_DEFAULT, system)
+    for system in ("mortar", "drogue", "rocket")
 }
+PARAMETERS["mortar-us1976"] = _reported_paths(
+    case_from_dict(_descending_us1976(case_to_dict(_DEFAULT))), "mortar"
+)
 
 
 def _values(case):
@@ -68,10 +86,12 @@ def cases():
     from conftest import DEFAULT_CASE
 
     out = {}
-    for system in PARAMETERS:
+    for name in PARAMETERS:
         d = tomllib.loads(DEFAULT_CASE.read_text())
-        case = _tight(d, system)
-        out[system] = (case, _jacobian(case), _values(case))
+        if name.endswith("-us1976"):
+            d = _descending_us1976(d)
+        case = _tight(d, name.split("-")[0])
+        out[name] = (case, _jacobian(case), _values(case))
     return out
 
 
@@ -81,13 +101,14 @@ def cases():
 def test_gradient_matches_central_difference(cases, system, path):
     case, jacobian, values = cases[system]
     value = float(get_parameter(case, path))
-    step = 1e-5 * abs(value)
+    size = abs(value) or 1.0  # a parameter at 0 (a flight-path angle, a rate)
+    step = 1e-5 * size
     plus = _values(canonical_case(set_parameter(case, path, value + step)))
     minus = _values(canonical_case(set_parameter(case, path, value - step)))
     for name in OUTPUTS:
         ad = jacobian[name][path]
         fd = (float(plus[name]) - float(minus[name])) / (2 * step)
-        scale = max(abs(fd), 1e-6 * abs(float(values[name])) / abs(value), 1e-9)
+        scale = max(abs(fd), 1e-6 * abs(float(values[name])) / size, 1e-9)
         assert np.isfinite(ad)
         assert abs(ad - fd) <= 1e-4 * scale, (name, ad, fd)
 
