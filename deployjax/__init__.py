@@ -6,10 +6,8 @@ import jax
 # checked against finite differences). Enabled before any array is created.
 jax.config.update("jax_enable_x64", True)
 
-from ._distributed import initialize_from_environment
-
-# Several processes: DEPLOYJAX_COORDINATOR etc. (before any array is created).
-initialize_from_environment()
+# Importing deployjax makes no JAX array, so jax.distributed can still be started
+# after it: deployjax.initialize_distributed() (the command line calls it).
 
 from ._atmosphere import AbstractAtmosphere as AbstractAtmosphere
 from ._atmosphere import ConstantAtmosphere as ConstantAtmosphere
@@ -41,6 +39,7 @@ from ._dispersion import LognormalDispersion as LognormalDispersion
 from ._dispersion import NormalDispersion as NormalDispersion
 from ._dispersion import TruncatedNormalDispersion as TruncatedNormalDispersion
 from ._dispersion import UniformDispersion as UniformDispersion
+from ._distributed import initialize_distributed as initialize_distributed
 from ._dynamics import AbstractDynamics as AbstractDynamics
 from ._dynamics import FlightDynamics as FlightDynamics
 from ._dynamics import Forces as Forces

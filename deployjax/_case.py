@@ -134,9 +134,11 @@ class Case(eqx.Module):
     drogue: Drogue | None = None
     rocket: Rocket | None = None
     mortar_weight: MortarWeightModel | None = None
-    constraints: Constraints = Constraints()
-    simulation: Simulation = Simulation()
-    optimize: OptimizeSettings = OptimizeSettings()
+    # Factories, not instances: importing deployjax makes no JAX array (an array
+    # would start the XLA backend, before jax.distributed could be initialised).
+    constraints: Constraints = eqx.field(default_factory=Constraints)
+    simulation: Simulation = eqx.field(default_factory=Simulation)
+    optimize: OptimizeSettings = eqx.field(default_factory=OptimizeSettings)
     dispersions: tuple[AbstractDispersion, ...] = ()
 
     def __check_init__(self):

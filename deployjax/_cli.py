@@ -905,6 +905,12 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         command = f"deployjax {args.command}"
         args.argv = list(sys.argv[1:] if argv is None else argv)
+        from ._distributed import initialize_distributed
+
+        try:
+            initialize_distributed()  # a DEPLOYJAX_* job: before any JAX work
+        except ValueError as error:
+            raise _BadInput(f"environment: {error}") from None
         from ._cache import enable_compilation_cache
 
         enable_compilation_cache()

@@ -1,8 +1,8 @@
 """Several processes (``jax.distributed``) configured from the environment.
 
-``jax.distributed.initialize`` must run before anything initialises the XLA backend,
-and importing deployjax does (its default settings are arrays), so deployjax calls
-it at import time when ``DEPLOYJAX_COORDINATOR`` is set:
+``jax.distributed.initialize`` must run before anything initialises the XLA backend
+(the first JAX array or computation). Importing deployjax makes none; the command
+line calls :func:`initialize_distributed` first thing, which reads:
 
 * ``DEPLOYJAX_COORDINATOR``: ``host:port`` of process 0;
 * ``DEPLOYJAX_NUM_PROCESSES``: the number of processes;
@@ -17,8 +17,9 @@ per-step kernels the hand-offs between cores cost more than they gain (measured 
 the README's "Benchmarks"); processes pinned to their own cores do not share
 anything but the final gather.
 
-On CPU the processes talk through the gloo collectives. (From Python, call
-``jax.distributed.initialize`` yourself before ``import deployjax`` instead.)
+On CPU the processes talk through the gloo collectives. From Python, call
+:func:`deployjax.initialize_distributed` (or ``jax.distributed.initialize``) before
+any JAX computation.
 """
 
 import contextlib
@@ -53,11 +54,18 @@ def stdout_to_stderr():
         os.close(saved)
 
 
-def initialize_from_environment() -> None:
-    """``jax.distributed.initialize`` from the ``DEPLOYJAX_*`` variables, if set."""
+def initialize_distributed() -> bool:
+    """Start ``jax.distributed`` from the ``DEPLOYJAX_*`` variables, if
+    ``DEPLOYJAX_COORDINATOR`` is set (gloo collectives on CPU; pinned to
+    ``DEPLOYJAX_CPUS`` when given). Call it before any JAX computation; the command
+    line does. Returns whether it started a job.
+
+    Raises:
+        ValueError: a ``DEPLOYJAX_*`` variable that is missing or not valid, named.
+    """
     address = os.environ.get("DEPLOYJAX_COORDINATOR")
     if not address:
-        return
+        return False
     try:
         count = int(os.environ["DEPLOYJAX_NUM_PROCESSES"])
         index = int(os.environ["DEPLOYJAX_PROCESS_ID"])
@@ -66,17 +74,28 @@ def initialize_from_environment() -> None:
             "DEPLOYJAX_COORDINATOR is set: DEPLOYJAX_NUM_PROCESSES and "
             "DEPLOYJAX_PROCESS_ID must be integers too"
         ) from None
+    if count < 1:
+        raise ValueError(f"DEPLOYJAX_NUM_PROCESSES must be >= 1, got {count}")
     if not 0 <= index < count:
         raise ValueError(f"DEPLOYJAX_PROCESS_ID must be in [0, {count}), got {index}")
     cpus = os.environ.get("DEPLOYJAX_CPUS")
     if cpus:
         # Before the backend exists: XLA sizes its thread pool from the affinity.
-        os.sched_setaffinity(0, {int(c) for c in cpus.split(",")})
+        try:
+            os.sched_setaffinity(0, {int(c) for c in cpus.split(",")})
+        except (ValueError, OSError) as error:
+            raise ValueError(
+                f"DEPLOYJAX_CPUS must be CPUs of this machine, e.g. 0,1; got {cpus!r} "
+                f"({error})"
+            ) from None
+    if ":" not in address:
+        raise ValueError(f"DEPLOYJAX_COORDINATOR must be host:port, got {address!r}")
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     with stdout_to_stderr():
         jax.distributed.initialize(
             coordinator_address=address, num_processes=count, process_id=index
         )
+    return True
 
 
 def cpu_shares(processes: int) -> list[list[int]]:

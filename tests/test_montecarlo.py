@@ -361,8 +361,90 @@ def test_two_processes_give_the_same_results(run16, tmp_path, capsys):
         [[float(x) for x in row[1 : 1 + run16.values.shape[1]]] for row in rows]
     )
     np.testing.assert_array_equal(values, run16.values)
-    min_tension = np.array([float(row[-2]) for row in rows])
-    np.testing.assert_allclose(min_tension, run16.min_tension, rtol=1e-12, atol=1e-12)
+    # Every per-sample column, as one process computes it (the same compiled
+    # program on the same draws: equal to rounding).
+    assert [int(row[0]) for row in rows] == list(range(N))
+    statuses = [dj.status_names()[int(code)] for code in run16.status]
+    assert [row[1 + run16.values.shape[1]] for row in rows] == statuses
+    for column, name in (
+        (-3, "deployment_time"),
+        (-2, "min_tension"),
+        (-1, "rate_at_end"),
+    ):
+        np.testing.assert_allclose(
+            [float(row[column]) for row in rows],
+            getattr(run16, name),
+            rtol=1e-12,
+            atol=1e-12,
+            err_msg=name,
+        )
+    for mode, p in combined["failure_probability"].items():
+        assert p == run16.failure_probability()[mode]
+
+
+@pytest.mark.parametrize(
+    ("environment", "message"),
+    [
+        ({"DEPLOYJAX_COORDINATOR": "127.0.0.1:1"}, "must be integers too"),
+        (
+            {"DEPLOYJAX_NUM_PROCESSES": "two", "DEPLOYJAX_PROCESS_ID": "0"},
+            "must be integers too",
+        ),
+        (
+            {"DEPLOYJAX_NUM_PROCESSES": "2", "DEPLOYJAX_PROCESS_ID": "2"},
+            "DEPLOYJAX_PROCESS_ID must be in [0, 2), got 2",
+        ),
+        (
+            {"DEPLOYJAX_NUM_PROCESSES": "0", "DEPLOYJAX_PROCESS_ID": "0"},
+            "DEPLOYJAX_NUM_PROCESSES must be >= 1",
+        ),
+        (
+            {"DEPLOYJAX_NUM_PROCESSES": "1", "DEPLOYJAX_PROCESS_ID": "0"}
+            | {"DEPLOYJAX_CPUS": "9999"},
+            "DEPLOYJAX_CPUS must be CPUs of this machine",
+        ),
+        (
+            {"DEPLOYJAX_NUM_PROCESSES": "1", "DEPLOYJAX_PROCESS_ID": "0"}
+            | {"DEPLOYJAX_COORDINATOR": "localhost"},
+            "DEPLOYJAX_COORDINATOR must be host:port",
+        ),
+    ],
+)
+def test_bad_distributed_environment_exits_2(environment, message):
+    # The multi-process job's variables are checked like options: exit 2, one line
+    # naming the variable, before any work (and `import deployjax` never reads them).
+    env = {**os.environ, "DEPLOYJAX_COORDINATOR": "127.0.0.1:1", **environment}
+    done = subprocess.run(
+        [sys.executable, "-m", "deployjax", "montecarlo", "-n", "4"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert done.returncode == 2 and done.stdout == ""
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith("deployjax montecarlo: error: environment: ")
+    assert message in line
+    imported = subprocess.run(
+        [sys.executable, "-c", "import deployjax, optimize"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert imported.returncode == 0 and imported.stderr == ""
+
+
+def test_a_failing_process_of_a_local_job_is_reported(tmp_path, capfd):
+    # One process of a --processes job fails: its status is the job's, and its
+    # stderr is shown (process 0's goes straight through).
+    from deployjax._distributed import run_local_processes
+
+    missing = str(tmp_path / "missing.toml")
+    assert run_local_processes(["simulate", missing], 2) == 2
+    err = capfd.readouterr().err
+    assert "process 1 failed (exit status 2):" in err
+    assert err.count("no such case file") == 2  # process 0's and process 1's
 
 
 def test_failure_probability_sensitivity(default_dict):
