@@ -59,7 +59,12 @@ from deployjax import (
 
 from ._objective import objective, weight_breakdown
 from ._problem import DesignProblem
-from ._robust import _MAX_CORRECTIONS, ChanceConstraint, RobustProblem
+from ._robust import (
+    _MAX_CORRECTIONS,
+    ChanceConstraint,
+    RobustProblem,
+    confirmable_estimate,
+)
 from ._variables import design_variables
 
 #: Scaled margin the polish aims at (a hair inside the feasible side).
@@ -330,11 +335,17 @@ def _robust_result(problem, system, z, margins, history, options) -> OptimizedDe
         rounds.append((float(objective(problem.designed_case(z))), z, margins, robust))
         if not _feasible(margins) or round_ == _MAX_CORRECTIONS:
             break
-        estimate, high = verification["estimate"], verification["ci95"][1]
-        aim = required - (high - estimate)  # the estimate whose upper bound is P
+        estimate = verification["estimate"]
+        # The estimate whose upper 95 % bound is P (> 0: ChanceConstraint checks).
+        aim = confirmable_estimate(required, verification["samples"])
         if verification["verdict"] == "confirmed" and estimate >= 0.5 * aim:
             break
-        factor = 0.9 * aim / estimate if estimate > 0 and aim > 0 else 2.0
+        # Scale the target towards that estimate; a design with no failure at all
+        # is too safe: double it. (A former rule also doubled it when the interval
+        # at the current estimate was wider than P - estimate, which made an
+        # unconfirmed design less safe: with 64 verification samples it ended at a
+        # failure probability of 0.8.)
+        factor = 0.9 * aim / estimate if estimate > 0 else 2.0
         problem.target = min(problem.target * min(max(factor, 0.1), 3.0), 0.999)
         z, margins = _retarget(problem, z, margins, history, options)
     confirmed = [r for r in rounds if r[3]["verification"]["verdict"] == "confirmed"]

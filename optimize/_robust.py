@@ -43,6 +43,19 @@ MAX_VERIFICATION_SAMPLES = 10**7
 #: that does not confirm the requirement.
 _MAX_CORRECTIONS = 3
 
+#: The 95 % normal quantile of the Wilson intervals (deployjax.wilson_interval).
+_Z95 = 1.959963984540054
+
+
+def confirmable_estimate(failure_probability: float, samples: int) -> float:
+    """The Monte-Carlo estimate whose 95 % Wilson interval over ``samples`` samples
+    ends exactly at ``failure_probability`` P: an estimate at or below it confirms
+    P. The Wilson interval is the set of p with (estimate - p)^2 <= z^2 p (1 - p) /
+    n, so its upper end is P where estimate = P - z sqrt(P (1 - P) / n). Not
+    positive: no estimate (not even 0 failures) can confirm P with so few samples."""
+    p = failure_probability
+    return p - _Z95 * math.sqrt(p * (1.0 - p) / samples)
+
 
 @dataclasses.dataclass(frozen=True)
 class ChanceConstraint:
@@ -95,6 +108,13 @@ class ChanceConstraint:
                 f"draws: {self.surrogate_draws} surrogate draws (10/P for P = {p:g}) "
                 f"are more than {MAX_DRAWS} (about 40 s per evaluation each time); "
                 "ask for a larger failure probability or fewer draws"
+            )
+        if confirmable_estimate(p, self.samples_to_verify) <= 0.0:
+            needed = math.floor(_Z95**2 * (1.0 - p) / p) + 1
+            raise ValueError(
+                f"verification_samples: {self.samples_to_verify} samples cannot "
+                f"confirm P = {p:g} (even with no failure their 95 % interval reaches "
+                f"above P); at least {needed} are needed"
             )
         if self.samples_to_verify > MAX_VERIFICATION_SAMPLES:
             raise ValueError(

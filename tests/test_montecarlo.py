@@ -364,7 +364,7 @@ def test_two_processes_give_the_same_results(run16, tmp_path, capsys):
     # Every per-sample column, as one process computes it (the same compiled
     # program on the same draws: equal to rounding).
     assert [int(row[0]) for row in rows] == list(range(N))
-    statuses = [dj.status_names()[int(code)] for code in run16.status]
+    statuses = [run16.sample(i)["status"] for i in range(N)]
     assert [row[1 + run16.values.shape[1]] for row in rows] == statuses
     for column, name in (
         (-3, "deployment_time"),
