@@ -138,6 +138,39 @@ def test_failure_probability_confirmed_by_the_independent_model(design):
     assert check["ci95"][0] <= interval.high and interval.low <= check["ci95"][1]
 
 
+def test_a_coarse_verification_forces_a_correction():
+    # 64 verification samples: at the first design (estimate about 0.08) the 95 %
+    # interval reaches above P = 0.1 (inconclusive), so the surrogate's target is
+    # lowered towards the estimate whose Wilson bound is P, 0.1 - 1.96
+    # sqrt(0.09 / 64) = 0.0265, and the design re-optimized until confirmed. (The
+    # former rule doubled the target instead and reported a design failing 81 % of
+    # deployments, "not confirmed".)
+    chance = ChanceConstraint(0.1, draws=CHANCE.draws, verification_samples=64)
+    coarse = optimize_design(
+        _strong(DISPERSED), system="mortar", failure_probability=chance
+    )
+    robust = coarse.robust
+    assert robust["corrections"] >= 1
+    assert robust["surrogate_target"] < CHANCE.failure_probability
+    check = robust["verification"]
+    assert check["samples"] == 64 and check["verdict"] == "confirmed"
+    assert check["ci95"][1] <= CHANCE.failure_probability
+    assert check["estimate"] <= 0.1 - 1.959963984540054 * np.sqrt(0.09 / 64)
+    assert coarse.feasible and coarse.violated == ()
+    # ... and so it is safer than the design verified with 2048 samples.
+    assert coarse.design[VELOCITY] > 42.0
+
+
+def test_too_few_verification_samples_are_refused(capsys):
+    # With 34 samples or fewer even 0 failures leave the interval above P = 0.1.
+    with pytest.raises(ValueError, match="at least 35 are needed"):
+        ChanceConstraint(0.1, verification_samples=34)
+    ChanceConstraint(0.1, verification_samples=35)
+    args = ["optimize", "--failure-probability", "0.1", "--verification-samples"]
+    assert main([*args, "16"]) == 2
+    assert "cannot confirm P = 0.1" in capsys.readouterr().err
+
+
 def test_robust_design_needs_a_margin_over_the_nominal_minimum(design):
     # The nominal minimum (lines just taut at the nominal parameters, by bracketing
     # on the plain simulation) fails about half the dispersed deployments; the
