@@ -1,4 +1,6 @@
-"""Execute every notebook in ``notebooks/`` and fail on any cell error.
+"""Execute every notebook in ``notebooks/``, fail on any cell error, and check a few
+of its key numbers against independent values (run in the notebook's kernel after
+its last cell; the notebooks themselves stay free of test code).
 
 The notebooks are run for real (with ``nbclient`` on the ``python3`` kernel, the
 notebook's directory as working directory); nothing is skipped. When no ``python3``
@@ -7,6 +9,7 @@ spec (the running interpreter), so nothing needs to be installed with
 ``python -m ipykernel install``.
 """
 
+import tomllib
 from pathlib import Path
 
 import nbformat
@@ -37,6 +40,67 @@ def test_there_are_notebooks():
     assert NOTEBOOKS, f"no notebooks found in {NOTEBOOK_DIR}"
 
 
+def _reference_mortar_minimum() -> float:
+    """The default case's smallest ejection velocity with T_V >= 0, by brentq on
+    the independent scipy model of tests/reference.py (not on deployjax)."""
+    from conftest import DEFAULT_CASE
+    from reference import reference_simulate
+    from scipy.optimize import brentq
+
+    case = tomllib.loads(DEFAULT_CASE.read_text())
+
+    def min_tension(velocity):
+        case["mortar"]["ejection_velocity"] = velocity
+        return reference_simulate(case, "mortar")["min_tension"]
+
+    return brentq(min_tension, 30.0, 60.0, xtol=1e-12, rtol=1e-12)
+
+
+def _checks(name: str) -> str:
+    """Assertions run in the notebook's kernel after its last cell, with the
+    expected values computed here, independently of the notebook."""
+    minimum = _reference_mortar_minimum()
+    checks = {
+        # The exact mortar minimum (strong vehicle: the reaction-load limit does not
+        # move the T_V root) against the reference model's root (agreement 6e-9);
+        # the optimizer's single-variable designs against the exact minima
+        # (measured 1.2e-8 at worst); the trade's pick, as the report's Selection
+        # says: the rocket is lighter for short deployment times (2 s here) and
+        # produces a smaller reaction load.
+        "design_optimization.ipynb": f"""
+assert abs(minima["mortar"].value / {minimum!r} - 1) < 5e-8, minima["mortar"].value
+for system in ("mortar", "drogue"):
+    (value,) = designs[system].design.values()
+    assert abs(value / minima[system].value - 1) < 1e-7, (system, value)
+assert minima["drogue"].binding == "deployment_time"
+assert study.recommended == "rocket", study.recommended
+rocket, drogue = study.designs["rocket"], study.designs["drogue"]
+assert rocket.objective < drogue.objective
+assert rocket.reaction_load < drogue.reaction_load
+assert all(r == "rocket" for r in dt.recommended), dt.recommended
+""",
+        # 2000 samples; the failure probability falls as the ejection velocity
+        # rises (6 velocities, 1000 samples each, Wilson intervals); the robust
+        # design is confirmed and needs more than the nominal minimum.
+        "uncertainty.ipynb": f"""
+assert result.samples == 2000
+assert estimate[0] > estimate[-1] and estimate[-1] <= 0.05, estimate
+assert check["verdict"] == "confirmed", check
+assert check["ci95"][1] <= 0.05
+assert v_robust > {minimum!r} * 1.02, v_robust
+""",
+        # Newton from the first-order sensitivities lands on the reference root
+        # (two steps: 1e-4), and the vmapped sweep brackets it.
+        "deployment_dynamics.ipynb": f"""
+assert abs(v_newton - {minimum!r}) < 1e-3, v_newton
+assert abs(v_req - {minimum!r}) < 0.5, v_req
+assert status_name(results["mortar"].status) == "full_stretch"
+assert float(results["mortar"].min_tension) < 0  # the default 38 m/s is too slow
+""",
+    }
+    return checks[name]
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_executes(path: Path, kernel_name: str):
     notebook = nbformat.read(path, as_version=4)
@@ -47,6 +111,8 @@ def test_notebook_executes(path: Path, kernel_name: str):
         allow_errors=False,  # a cell error raises CellExecutionError
         resources={"metadata": {"path": str(path.parent)}},
     )
+    # The checks run as one more cell, added to this in-memory copy only.
+    notebook.cells.append(nbformat.v4.new_code_cell(_checks(path.name)))
     client.execute()
 
     code_cells = [cell for cell in notebook.cells if cell.cell_type == "code"]

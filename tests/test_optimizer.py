@@ -221,6 +221,20 @@ def test_trade_study_recommends_the_lightest_feasible(single_designs, default_di
     assert set(study.designs) == set(SYSTEMS)
     feasible = {s: d.objective for s, d in study.designs.items() if d.feasible}
     assert study.recommended == min(feasible, key=feasible.get)
+    # By name, as the report's Selection says of a low-ballistic-coefficient vehicle
+    # with a short allowed deployment time (2 s): "the rocket extractor system
+    # produces a smaller reaction load and is the lighter weight system".
+    assert study.recommended == "rocket"
+    rocket, drogue = study.designs["rocket"], study.designs["drogue"]
+    assert rocket.reaction_load < drogue.reaction_load
+    # Its weight is eq. (12), W_r = I_T / (zeta I_S), of the reported design,
+    # written here again (no reaction load: no structure allowance).
+    impulse = rocket.design["rocket.total_impulse"]
+    zeta, isp = (
+        default_dict["rocket"]["mass_fraction"],
+        default_dict["rocket"]["specific_impulse"],
+    )
+    assert rocket.objective == pytest.approx(impulse / (zeta * isp), rel=1e-12)
     assert not study.designs["mortar"].feasible  # eq. (9) load > 20 kN
     assert study.reasons[0].startswith(f"recommended: {study.recommended}")
     assert any(
