@@ -309,6 +309,16 @@ def test_optimize_cli_json(capsys, tmp_path):
     }
     assert out["system"] == "drogue" and out["feasible"] is True
     assert list(out["design"]) == ["drogue.drag_area"]
+    # The values: the drogue's design is its exact minimum (root finding, itself
+    # checked against the reference model in test_minimum.py; measured 1.2e-8
+    # apart), bound by the 2 s deployment time, and its weight is the breakdown's.
+    exact = minimum_design(dj.default_case(), system="drogue", sensitivities=False)
+    assert out["design"]["drogue.drag_area"] == pytest.approx(exact.value, rel=1e-7)
+    assert out["active"] == ["deployment_time"] and out["converged"] is True
+    assert out["constraints"]["deployment_time"] == pytest.approx(2.0, abs=1e-6)
+    assert out["weight"]["total"] == pytest.approx(
+        sum(out["weight"]["breakdown"].values()), rel=1e-12
+    )
     assert plot.stat().st_size > 10_000
 
 
