@@ -161,6 +161,41 @@ def test_a_coarse_verification_forces_a_correction():
     assert coarse.design[VELOCITY] > 42.0
 
 
+def test_a_design_the_verification_does_not_confirm_is_reported_infeasible(
+    monkeypatch,
+):
+    # Forced: every verification puts the failure probability above P (as when the
+    # surrogate's draws are unrepresentative). The target is lowered three times,
+    # then the design is reported infeasible, with the verification's figures.
+    from optimize._robust import RobustProblem
+
+    calls = []
+
+    def above_p(self, z, round_=0):
+        calls.append(self.target)
+        return {
+            "samples": 2048,
+            "seed": 99,
+            "estimate": 0.2,
+            "ci95": [0.18, 0.22],
+            "modes": {},
+            "verdict": "not confirmed",
+        }
+
+    monkeypatch.setattr(RobustProblem, "verify_by_monte_carlo", above_p)
+    unconfirmed = optimize_design(
+        _strong(DISPERSED), system="mortar", failure_probability=CHANCE
+    )
+    robust = unconfirmed.robust
+    assert robust["corrections"] == 3 and len(calls) == 4
+    # the target only falls
+    assert all(b < a for a, b in zip(calls, calls[1:], strict=False))
+    assert robust["verification"]["verdict"] == "not confirmed"
+    assert not unconfirmed.feasible
+    assert unconfirmed.violated[0] == "failure_probability"
+    assert unconfirmed.to_json()["feasible"] is False
+
+
 def test_too_few_verification_samples_are_refused(capsys):
     # With 34 samples or fewer even 0 failures leave the interval above P = 0.1.
     with pytest.raises(ValueError, match="at least 35 are needed"):
