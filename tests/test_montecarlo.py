@@ -3,6 +3,7 @@ simulations, invariance to chunking and to the number of devices, truncated draw
 against scipy's distributions, a failure probability known independently (scipy
 reference model), Wilson interval coverage, and the ``montecarlo`` command."""
 
+import copy
 import json
 import os
 import re
@@ -474,7 +475,17 @@ def test_failure_probability_sensitivity(default_dict):
             for s in (1, -1)
         )
         assert gradient[path] == pytest.approx((up - down) / (2 * h), rel=1e-4), path
-    v_star = 38.903911130855256  # test_minimum checks it against the reference
+    # v* from the independent scipy model (brentq on its minimum tension), not a
+    # constant copied from deployjax's output.
+    reference_case = copy.deepcopy(default_dict)
+    del reference_case["dispersions"]
+
+    def reference_tension(velocity):
+        reference_case["mortar"]["ejection_velocity"] = velocity
+        return reference_simulate(reference_case, "mortar")["min_tension"]
+
+    v_star = brentq(reference_tension, 30.0, 60.0, xtol=1e-12, rtol=1e-12)
+    assert v_star == pytest.approx(38.9039, abs=1e-4)  # the README's figure
     z = (v_star - 40.0) / 1.5
     assert result["smoothed"]["slack"] == pytest.approx(stats.norm.cdf(z), abs=0.07)
     assert gradient[paths[0]] == pytest.approx(-stats.norm.pdf(z) / 1.5, rel=0.25)
