@@ -108,6 +108,18 @@ def _write_outputs(
     return status
 
 
+def _write_and_say(command: str, writers) -> int:
+    """After a text result: write the outputs (:func:`_write_outputs`) and, when all
+    were written, say where ("plot written to out.png")."""
+    sys.stdout.flush()
+    status = _write_outputs(command, writers)
+    if status == 0:
+        for option, path, _ in writers:
+            if path is not None:
+                print(f"{option.lstrip('-')} written to {path}")
+    return status
+
+
 def _write_in_place(path: Path, write, directory: bool) -> None:
     """``write(temporary)`` then move the temporary into ``path``; the temporary is
     removed if anything (an error, Ctrl-C) interrupts."""
@@ -211,11 +223,7 @@ def _cmd_simulate(args) -> int:
     required = float(case.constraints.min_tension)
     if out["min_tension"] < required:
         print(f"  lines go slack: minimum tension is below {required:g} N")
-    sys.stdout.flush()
-    status = _write_outputs(args.command, writers)
-    if args.plot and status == 0:
-        print(f"plot written to {args.plot}")
-    return status
+    return _write_and_say(args.command, writers)
 
 
 def _cmd_montecarlo(args) -> int:
@@ -316,12 +324,7 @@ def _cmd_montecarlo(args) -> int:
         f"wall time {result.wall_time:.1f} s, of which compiling or loading the "
         f"simulation {result.compile_time:.1f} s"
     )
-    sys.stdout.flush()
-    status = _write_outputs(args.command, writers)
-    for option, path in (("samples", args.samples), ("plot", args.plot)):
-        if path and status == 0:
-            print(f"{option} written to {path}")
-    return status
+    return _write_and_say(args.command, writers)
 
 
 def _cmd_sensitivities(args) -> int:
@@ -583,12 +586,7 @@ def _cmd_ground_test(args) -> int:
         f"minimum line tension: {out['min_tension']:.3f} N at t = "
         f"{out['min_tension_time']:.6f} s"
     )
-    sys.stdout.flush()
-    status = _write_outputs(args.command, writers)
-    for option, path in (("csv", args.csv), ("plot", args.plot)):
-        if path and status == 0:
-            print(f"{option} written to {path}")
-    return status
+    return _write_and_say(args.command, writers)
 
 
 def _cmd_fit(args) -> int:
@@ -632,11 +630,7 @@ def _cmd_fit(args) -> int:
         print(f"rate residual RMS:     {fit.rate_residual_rms:.4g} m/s")
     if not fit.converged:
         print(f"warning: the fit did not converge in {fit.iterations} iterations")
-    sys.stdout.flush()
-    status = _write_outputs(args.command, writers)
-    if args.plot and status == 0:
-        print(f"plot written to {args.plot}")
-    return status
+    return _write_and_say(args.command, writers)
 
 
 def _parser() -> argparse.ArgumentParser:

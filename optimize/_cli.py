@@ -43,6 +43,20 @@ def _load(args, context):
     return context.load_case(args)
 
 
+def _bar(description: str, unit: str, total: int | None = None):
+    """A tqdm progress bar on stderr, off when stderr is not a terminal."""
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        desc=description,
+        unit=unit,
+        leave=False,
+        disable=None,
+        file=sys.stderr,
+    )
+
+
 class _Progress:
     """tqdm progress bars on stderr (off when stderr is not a terminal)."""
 
@@ -51,17 +65,8 @@ class _Progress:
         self.bars: dict = {}
 
     def __call__(self, system: str, iteration) -> None:
-        from tqdm import tqdm
-
         if system not in self.bars:
-            self.bars[system] = tqdm(
-                total=self.total,
-                desc=f"optimizing {system}",
-                unit="it",
-                leave=False,
-                disable=None,
-                file=sys.stderr,
-            )
+            self.bars[system] = _bar(f"optimizing {system}", "it", self.total)
         bar = self.bars[system]
         bar.update(1)
         bar.set_postfix(
@@ -71,25 +76,14 @@ class _Progress:
         )
 
     def verification(self, system: str, done: int, total: int) -> None:
-        """A robust design's verifying Monte-Carlo run: samples done of total."""
-        from tqdm import tqdm
-
+        """A robust design's verifying Monte-Carlo run: samples done of total (a
+        new bar for each run)."""
         key = f"verify {system}"
-        if (
-            key not in self.bars
-            or self.bars[key].total != total
-            or done < (self.bars[key].n)
-        ):
-            if key in self.bars:
-                self.bars[key].close()
-            self.bars[key] = tqdm(
-                total=total,
-                desc=f"verifying {system}",
-                unit="sample",
-                leave=False,
-                disable=None,
-                file=sys.stderr,
-            )
+        bar = self.bars.get(key)
+        if bar is None or bar.total != total or done < bar.n:
+            if bar is not None:
+                bar.close()
+            self.bars[key] = _bar(f"verifying {system}", "sample", total)
         bar = self.bars[key]
         bar.update(done - bar.n)
 
@@ -248,15 +242,7 @@ def _cmd_trade(args, context) -> int:
         progress.close()
     sweeps = []
     for name in args.sweep or []:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            desc=f"sweep {name}",
-            unit="point",
-            leave=False,
-            disable=None,
-            file=sys.stderr,
-        )
+        bar = _bar(f"sweep {name}", "point")
         sweeps.append(
             sweep(
                 case,
