@@ -103,6 +103,17 @@ class Range:
             return False
         return True
 
+    def closed(self) -> tuple[float, float]:
+        """The interval as closed float bounds: an unbounded end is -+inf, an open
+        end is nudged inward (to the next float; a 0 to 1e-300)."""
+        low = -math.inf if self.low is None else float(self.low)
+        high = math.inf if self.high is None else float(self.high)
+        if self.low_open:
+            low = float(np.nextafter(low, math.inf)) if low != 0.0 else 1e-300
+        if self.high_open:
+            high = float(np.nextafter(high, -math.inf))
+        return low, high
+
     def __str__(self) -> str:
         if self.high is None:
             return f"{'>' if self.low_open else '>='} {self.low:g}"
@@ -500,7 +511,7 @@ def _rule_for(path: str, model: str) -> Key | None:
     return None if table is None else table.keys.get(key)
 
 
-def _check_optimize(value: Any, case: Case, model: str) -> OptimizeSettings:
+def _check_optimize(value: Any, case: Case) -> OptimizeSettings:
     """The ``[optimize]`` table; design variables must name parameters of ``case``
     with bounds inside the parameter's own range."""
     from ._paths import parameter_paths  # _paths imports this module
@@ -786,7 +797,7 @@ def _build_case(data: Any, system: str | None, source: str) -> Case:
     except ValueError as error:  # the modules' own checks; the rules above come first
         raise CaseError("", str(error)) from error
     if "optimize" in data:
-        settings = _check_optimize(data["optimize"], case, model)
+        settings = _check_optimize(data["optimize"], case)
         case = eqx.tree_at(lambda c: c.optimize, case, settings)
     if "dispersions" in data:
         dispersions = _check_dispersions(data["dispersions"], case, model)

@@ -68,13 +68,7 @@ def _physical_bounds(case: Case) -> tuple[np.ndarray, np.ndarray]:
     model = type(case.atmosphere).model
     lows, highs = [], []
     for d in case.dispersions:
-        r = physical_range(d.parameter, model)
-        low = -np.inf if r.low is None else float(r.low)
-        high = np.inf if r.high is None else float(r.high)
-        if r.low_open:
-            low = float(np.nextafter(low, np.inf)) if low != 0.0 else 1e-300
-        if r.high_open:
-            high = float(np.nextafter(high, -np.inf))
+        low, high = physical_range(d.parameter, model).closed()
         lows.append(low)
         highs.append(high)
     return np.array(lows), np.array(highs)

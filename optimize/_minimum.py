@@ -133,9 +133,9 @@ def _search_bounds(
     """The variable, the bounds searched and where they came from; ``ValueError``
     (:class:`deployjax.CaseError`, naming ``variable`` or ``bounds``) for a path that
     cannot be a design variable of ``system`` or bounds outside its range."""
+    own = {v.parameter: v for v in design_variables(case, system)}
     if variable is None:
-        main = design_variables(case, system)[0]  # the case may override its bounds
-        variable = main.parameter
+        variable = next(iter(own))  # the main one (the case may override its bounds)
     given_low, given_high = bounds if bounds is not None else (None, None)
     check_design_variable(case, variable, given_low, given_high, where="variable")
     table = variable.split(".")[0]
@@ -145,37 +145,24 @@ def _search_bounds(
             f"{variable!r} is not read by the {system} system (its design variables "
             f"are those of [{system}] and the tables every system reads)",
         )
-    own = {v.parameter: v for v in design_variables(case, system)}
     if variable in own:
-        entry = own[variable]
-        default = (float(entry.low), float(entry.high))
-        source = (
-            "case"
-            if any(v.parameter == variable for v in case.optimize.variables)
-            else "system"
-        )
+        default = (float(own[variable].low), float(own[variable].high))
+        in_case = any(v.parameter == variable for v in case.optimize.variables)
+        source = "case" if in_case else "system"
     else:
         value = float(get_parameter(case, variable))
-        allowed = physical_range(variable, type(case.atmosphere).model)
-        if not value > 0:
-            default, source = (math.nan, math.nan), "derived"
-            if given_low is None or given_high is None:
-                raise CaseError(
-                    "variable.low",
-                    f"{variable!r} has no built-in bounds and its value in the case "
-                    f"({value!r}) is not > 0: give both bounds (--low and --high)",
-                )
-        else:
-            low = value / DERIVED_BOUNDS_FACTOR
-            high = value * DERIVED_BOUNDS_FACTOR
-            if allowed.high is not None:
-                high = min(
-                    high,
-                    float(np.nextafter(allowed.high, -np.inf))
-                    if allowed.high_open
-                    else float(allowed.high),
-                )
-            default, source = (low, high), "derived"
+        if not value > 0 and (given_low is None or given_high is None):
+            raise CaseError(
+                "variable.low",
+                f"{variable!r} has no built-in bounds and its value in the case "
+                f"({value!r}) is not > 0: give both bounds (--low and --high)",
+            )
+        _, highest = physical_range(variable, type(case.atmosphere).model).closed()
+        default = (
+            value / DERIVED_BOUNDS_FACTOR,
+            min(value * DERIVED_BOUNDS_FACTOR, highest),
+        )
+        source = "derived"
     if given_low is not None or given_high is not None:
         source = "given" if None not in (given_low, given_high) else source + "+given"
     low = default[0] if given_low is None else float(given_low)
