@@ -60,9 +60,13 @@ def constraint_margins(case: Case, *, adjoint=None) -> dict[str, jax.Array]:
     * ``min_tension``: min T_V - ``constraints.min_tension`` (N), T_V of eq. (4) over
       the whole run.
     * ``full_stretch``: the rate at full stretch (m/s) when the run reaches it;
-      otherwise the deployed length minus the total length (m, negative). At the
-      threshold the run just reaches full stretch with zero rate, so both branches
-      meet at 0.
+      otherwise the deployed length minus the total length (m, negative). The
+      sign changes where the run stops reaching full stretch, but the margin is
+      not continuous there: a run that only just stalls stops short where its
+      rate touched zero, and one that only just meets ``simulation.time_limit``
+      arrives at speed. The short branch is continuous up to the threshold
+      when the run meets the time limit, so :func:`optimize.minimum_design`
+      takes the sensitivities of a full-stretch minimum from that side.
     * ``deployment_time``: ``constraints.max_deployment_time`` - the time of full
       stretch (s).
     * ``reaction_load``: ``constraints.max_reaction_load`` - the peak reaction load

@@ -174,10 +174,13 @@ def _search_bounds(
     return variable, (low, high), source
 
 
-def _root(evaluate: _Evaluator, name: str, low: float, high: float, xtol: float):
+def _root(
+    evaluate: _Evaluator, name: str, low: float, high: float, xtol: float
+) -> tuple[float, float]:
     """The sign change of margin ``name`` in [low, high] (negative at ``low``), by
     the Illinois variant of regula falsi: bracketing like bisection, superlinear like
-    the secant method."""
+    the secant method. Returns the final bracket (``xtol`` wide at most): its
+    infeasible and its feasible end."""
     f_low, f_high = evaluate(low)[name], evaluate(high)[name]
     side = 0
     for _ in range(200):
@@ -197,7 +200,7 @@ def _root(evaluate: _Evaluator, name: str, low: float, high: float, xtol: float)
             if side == 1:
                 f_low *= 0.5
             side = 1
-    return high  # the feasible end of the final bracket
+    return low, high
 
 
 def minimum_design(
@@ -235,7 +238,9 @@ def minimum_design(
     spacing can be missed; raise ``grid`` if the margins are not monotone.
 
     Sensitivities: at the root, ``m(value, p) = 0`` for the binding margin ``m``, so
-    ``d value / d p = -(dm/dp) / (dm/d value)``.
+    ``d value / d p = -(dm/dp) / (dm/d value)``, for ``full_stretch`` taken at the
+    bracket's infeasible end (the margin's continuous side, see
+    :func:`optimize.constraint_margins`).
     """
     if system is not None:
         case = case.with_system(system)
@@ -273,20 +278,33 @@ def minimum_design(
     first = int(np.argmax(met[:, indices].all(axis=1)))
     if first == 0:
         value, binding = points[0], "lower_bound"
+        short_of_it = value
     else:
-        before, after = points[first - 1], points[first]
-        roots = {
-            name: _root(evaluate, name, before, after, xtol * after)
-            for name in chosen
-            if evaluate(before)[name] < 0
-        }
-        binding = max(roots, key=roots.get)
-        value = roots[binding]
+        value, after = points[first - 1], points[first]
+        # A margin need not change sign once between two grid points (a drogue that
+        # just fails to stall crawls to the time limit: its deployment time is
+        # long there, short on either side), so the largest root is checked and the
+        # search goes on above it until every constraint holds at the answer.
+        while any(evaluate(value)[c] < 0 for c in chosen):
+            brackets = {
+                name: _root(evaluate, name, value, after, xtol * after)
+                for name in chosen
+                if evaluate(value)[name] < 0
+            }
+            binding = max(brackets, key=lambda name: brackets[name][1])
+            short_of_it, value = brackets[binding]  # the bracket's feasible end
     margins = evaluate(value)
-    violated = tuple(c for c in CONSTRAINTS if margins[c] < 0 and c not in chosen)
+    violated = tuple(c for c in CONSTRAINTS if margins[c] < 0)
     derivatives: dict[str, float] = {}
     if sensitivities and binding != "lower_bound":
-        by_path = evaluate.jacobian(value)[binding]
+        # The derivatives of the binding margin on the side where it is continuous
+        # up to the root. For full stretch that is the short side: the deployed
+        # length minus the total length, continuous whether the run that falls short
+        # stalls or meets the time limit. The reached side's rate at full stretch
+        # jumps at a time-limit threshold (a run that just makes it arrives at speed),
+        # so its derivatives there are not those of the root (1 % off, measured).
+        at = short_of_it if binding == "full_stretch" else value
+        by_path = evaluate.jacobian(at)[binding]
         slope = by_path[variable]
         derivatives = {
             path: -d / slope for path, d in by_path.items() if path != variable

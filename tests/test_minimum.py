@@ -78,22 +78,22 @@ def test_drogue_minimum_is_bound_by_deployment_time(default_dict):
     assert design.value == pytest.approx(expected, rel=1e-8)
 
 
-def _check_ift(case, variable, paths, rel=1e-4):
-    """IFT sensitivities of the minimum against central differences of re-solved
-    minima (relative tolerance ``rel``)."""
+def _check_ift(case, variable, paths, rel=1e-6):
+    """IFT sensitivities of the minimum against central differences (step 1e-4
+    relative) of minima re-solved to 1e-12 (relative tolerance ``rel``; the
+    differences' own error is ~1e-8, measured with steps of 1e-4 and 1e-5)."""
     design = minimum_design(case, variable=variable)
     for path in paths:
         p = float(dj.get_parameter(case, path))
         step = 1e-4 * (abs(p) or 1.0)
-        plus = minimum_design(
-            dj.set_parameter(case, path, p + step),
-            variable=variable,
-            sensitivities=False,
-        )
-        minus = minimum_design(
-            dj.set_parameter(case, path, p - step),
-            variable=variable,
-            sensitivities=False,
+        plus, minus = (
+            minimum_design(
+                dj.set_parameter(case, path, p + sign * step),
+                variable=variable,
+                sensitivities=False,
+                xtol=1e-12,
+            )
+            for sign in (1, -1)
         )
         fd = (plus.value - minus.value) / (2 * step)
         assert design.sensitivities[path] == pytest.approx(fd, rel=rel), path
@@ -111,12 +111,15 @@ def test_sensitivities_match_re_solved_minima(default_dict):
 
 
 def test_min_tension_sensitivities_match_re_solved_minima(default_dict):
-    # The mortar's minimum is bound by min_tension: the other IFT branch.
+    # The mortar's minimum is bound by min_tension: the other IFT branch. The
+    # requirement's value is 0, so its step is 1e-4 N absolute and its difference
+    # the noisiest (measured 5.7e-7; the others 1.3e-7 at most).
     case = dj.case_from_dict(default_dict)
     design = _check_ift(
         case,
         None,
         ("vehicle.mass", "constraints.min_tension", "parachute.sections[0].friction"),
+        rel=3e-6,
     )
     assert design.binding == "min_tension"
 
@@ -275,6 +278,28 @@ def test_cli_minimum_text_and_bad_variable(capsys):
     )
 
 
+def test_a_margin_that_changes_sign_twice_between_grid_points(default_dict):
+    # 19 s allowed, 20 s simulated: a drogue too small stalls within a second
+    # (deployment_time met), one that only just fails to stall crawls to the time
+    # limit (not met), a large one arrives in time. The smallest drogue that
+    # reaches full stretch (the full_stretch root) arrives after 20 s; the answer is
+    # the deployment_time root above it, where every constraint holds. (Once this
+    # reported the full_stretch root, infeasible with nothing named violated.)
+    default_dict["constraints"]["max_deployment_time"] = 19.0
+    default_dict["constraints"]["min_tension"] = -1.0e6
+    case = dj.case_from_dict(default_dict, system="drogue")
+    design = minimum_design(case, variable="drogue.drag_area", sensitivities=False)
+    assert design.binding == "deployment_time" and design.feasible
+    assert design.violated == () and min(design.margins.values()) >= 0
+    time = dj.simulate(dj.set_parameter(case, "drogue.drag_area", design.value))
+    assert float(time.deployment_time) == pytest.approx(19.0, abs=1e-9)
+    assert time.status == dj.Status.full_stretch
+    shorter = dj.simulate(
+        dj.set_parameter(case, "drogue.drag_area", design.value * (1 - 1e-6))
+    )
+    assert float(shorter.deployment_time) > 19.0
+
+
 def test_reaction_load_sensitivities_match_re_solved_minima(default_dict):
     # The shortest mortar stroke whose eq. (9) load stays within the limit: the
     # reaction_load branch of the implicit-function-theorem sensitivities.
@@ -288,19 +313,43 @@ def test_reaction_load_sensitivities_match_re_solved_minima(default_dict):
     assert design.binding == "reaction_load" and design.feasible
 
 
-def test_full_stretch_sensitivities_match_re_solved_minima(default_dict):
-    # With time to spare, the smallest drogue is the one that just reaches full
-    # stretch: the full_stretch branch. There the run reaches x = L with a rate near
-    # zero (a grazing event: the event-time derivative divides by the rate), so the
-    # Jacobian is ill-conditioned; measured agreement is 1e-3 (vehicle.mass) to 1e-2
-    # (drogue.mass), not 1e-7 as on the other branches.
-    default_dict["constraints"]["max_deployment_time"] = 19.0
+def test_full_stretch_sensitivities_at_a_stall_match_re_solved_minima(default_dict):
+    # With time to spare (a 200 s run, 150 s allowed), the smallest drogue is the
+    # one that just does not stall: the full_stretch branch. The margin jumps there
+    # (a run that just stalls stops metres short, where its rate touched zero); the
+    # sensitivities come from the short side. Measured agreement 2e-8.
+    default_dict["simulation"]["time_limit"] = 200.0
+    default_dict["constraints"]["max_deployment_time"] = 150.0
     default_dict["constraints"]["min_tension"] = -1.0e6
     case = dj.case_from_dict(default_dict, system="drogue")
     design = _check_ift(
         case,
         "drogue.drag_area",
         ("vehicle.mass", "bag.wake_factor", "drogue.mass"),
-        rel=2e-2,
     )
-    assert design.binding == "full_stretch"
+    assert design.binding == "full_stretch" and design.feasible
+    assert dj.simulate(
+        dj.set_parameter(case, "drogue.drag_area", 0.999 * design.value)
+    ).status == dj.Status.stall
+
+
+def test_full_stretch_sensitivities_at_the_time_limit_match_re_solved_minima(
+    default_dict,
+):
+    # The smallest drogue that reaches full stretch within the run's 20 s (25 s
+    # allowed, so the time limit decides): the full_stretch root. Here the rate at
+    # full stretch jumps from zero to 8 m/s at the root; the reached side's
+    # derivatives were 1 % off the re-solved minima (the test once allowed 2e-2 for
+    # it), the short side's agree to 1.1e-7 (measured).
+    default_dict["constraints"]["max_deployment_time"] = 25.0
+    default_dict["constraints"]["min_tension"] = -1.0e6
+    case = dj.case_from_dict(default_dict, system="drogue")
+    design = _check_ift(
+        case,
+        "drogue.drag_area",
+        ("vehicle.mass", "bag.wake_factor", "drogue.mass"),
+    )
+    assert design.binding == "full_stretch" and design.feasible
+    assert dj.simulate(
+        dj.set_parameter(case, "drogue.drag_area", (1 - 1e-6) * design.value)
+    ).status == dj.Status.time_limit
