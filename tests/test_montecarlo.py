@@ -16,7 +16,8 @@ import jax
 import numpy as np
 import pytest
 from reference import reference_monte_carlo, reference_simulate
-from scipy import stats
+from scipy import special, stats
+from scipy.integrate import quad
 from scipy.optimize import brentq
 
 import deployjax as dj
@@ -486,10 +487,60 @@ def test_failure_probability_sensitivity(default_dict):
 
     v_star = brentq(reference_tension, 30.0, 60.0, xtol=1e-12, rtol=1e-12)
     assert v_star == pytest.approx(38.9039, abs=1e-4)  # the README's figure
-    z = (v_star - 40.0) / 1.5
-    assert result["smoothed"]["slack"] == pytest.approx(stats.norm.cdf(z), abs=0.07)
-    assert gradient[paths[0]] == pytest.approx(-stats.norm.pdf(z) / 1.5, rel=0.25)
-    assert gradient[paths[1]] == pytest.approx(-stats.norm.pdf(z) * z / 1.5, rel=0.5)
+    # What the estimator estimates, written independently: near v* the reference's
+    # min T_V is linear in v (slope measured 118.8 and 119.3 N s/m either side), so
+    # a draw v = v0 + sigma * eps has the smoothed indicator
+    # logistic(slope * (v* - v) / width), and the expected estimate is that over
+    # eps ~ N(0, 1) (scipy quad; derivatives under the integral). The smoothing
+    # (20 N, i.e. 0.17 m/s of v) makes it differ from Phi(z) by 9 % in dP/dsigma.
+    step = 1e-3
+    slope = (reference_tension(v_star + step) - reference_tension(v_star - step)) / (
+        2 * step
+    )
+    width = dj.SMOOTHING["slack"] / slope  # m/s
+
+    def expected(integrand):
+        return quad(
+            lambda e: (
+                stats.norm.pdf(e) * integrand(e, (v_star - 40.0 - 1.5 * e) / width)
+            ),
+            -12,
+            12,
+            points=[(v_star - 40.0) / 1.5],
+            epsabs=1e-12,
+        )[0]
+
+    def kernel(u):  # d logistic(u) / du
+        return special.expit(u) * special.expit(-u)
+
+    truth = [
+        expected(lambda e, u: special.expit(u)),
+        expected(lambda e, u: -kernel(u) / width),  # d/dv0
+        expected(lambda e, u: -kernel(u) * e / width),  # d/dsigma
+    ]
+    # (The smoothing widens the spread: P moves towards 1/2 by 0.0045.)
+    assert 0 < truth[0] - stats.norm.cdf((v_star - 40.0) / 1.5) < 0.01
+    # The estimate of 32 independent sets of n draws (seeds 100..131: the one
+    # compiled chunk of n), against that within 4 standard errors of their mean
+    # (measured with these seeds 0.1-1.9 standard errors, 0.1-0.8 over 256 seeds:
+    # no bias to see; the standard errors are 2-3 % of the values). The test this replaces compared one set with Phi(z) at 25-50 %.
+    estimates = np.array(
+        [
+            [
+                r["smoothed"]["slack"],
+                r["gradient"]["slack"][paths[0]],
+                r["gradient"]["slack"][paths[1]],
+            ]
+            for r in (
+                dj.failure_sensitivity(case, paths, n, seed=s) for s in range(100, 132)
+            )
+        ]
+    )
+    mean = estimates.mean(axis=0)
+    error = estimates.std(axis=0, ddof=1) / np.sqrt(len(estimates))
+    deviation = np.abs(mean - truth) / error
+    assert (deviation < 4).all(), (mean, truth, error)
+    assert (error < 0.05 * np.abs(mean)).all(), error
     # The smoothed probabilities are close to the counts of the same draws.
     counted = dj.monte_carlo(case, n, seed=seed).failure_probability()
     for mode, smoothed in result["smoothed"].items():
