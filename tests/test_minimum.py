@@ -328,9 +328,12 @@ def test_full_stretch_sensitivities_at_a_stall_match_re_solved_minima(default_di
         ("vehicle.mass", "bag.wake_factor", "drogue.mass"),
     )
     assert design.binding == "full_stretch" and design.feasible
-    assert dj.simulate(
-        dj.set_parameter(case, "drogue.drag_area", 0.999 * design.value)
-    ).status == dj.Status.stall
+    assert (
+        dj.simulate(
+            dj.set_parameter(case, "drogue.drag_area", 0.999 * design.value)
+        ).status
+        == dj.Status.stall
+    )
 
 
 def test_full_stretch_sensitivities_at_the_time_limit_match_re_solved_minima(
@@ -350,6 +353,9 @@ def test_full_stretch_sensitivities_at_the_time_limit_match_re_solved_minima(
         ("vehicle.mass", "bag.wake_factor", "drogue.mass"),
     )
     assert design.binding == "full_stretch" and design.feasible
-    assert dj.simulate(
-        dj.set_parameter(case, "drogue.drag_area", (1 - 1e-6) * design.value)
-    ).status == dj.Status.time_limit
+    assert (
+        dj.simulate(
+            dj.set_parameter(case, "drogue.drag_area", (1 - 1e-6) * design.value)
+        ).status
+        == dj.Status.time_limit
+    )
