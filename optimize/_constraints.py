@@ -2,19 +2,14 @@
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from deployjax import (
     Case,
     DeploymentResult,
     Status,
-    get_parameter,
-    parameter_paths,
     reaction_load,
-    set_parameters,
     simulate,
     simulate_case,
-    stored_jit,
 )
 
 #: The constraints, in the order they are reported.
@@ -86,39 +81,3 @@ def exact_margins(case: Case) -> dict[str, float]:
     every reported design passes."""
     margins = margins_from_result(case, simulate(case, save_series=False))
     return {name: float(margins[name]) for name in CONSTRAINTS}
-
-
-@stored_jit(name="optimize.margin_jacobian")
-def _margin_jacobian(case: Case, paths: tuple[str, ...]):
-    from deployjax import FORWARD_MODE
-
-    def margins(values):
-        designed = set_parameters(case, dict(zip(paths, values, strict=True)))
-        out = constraint_margins(designed, adjoint=FORWARD_MODE)
-        stacked = jnp.stack([out[name] for name in CONSTRAINTS])
-        return stacked, stacked
-
-    values = jnp.stack([get_parameter(case, p) for p in paths])
-    jacobian, margins_at = jax.jacfwd(margins, has_aux=True)(values)
-    return margins_at, jacobian
-
-
-def margin_jacobian(
-    case: Case,
-) -> tuple[dict[str, float], dict[str, dict[str, float]]]:
-    """Every margin of :func:`constraint_margins` and its derivatives with respect
-    to every parameter of :func:`deployjax.parameter_paths` (the active system's;
-    requirements such as ``constraints.min_tension`` included), by forward-mode
-    differentiation of the margins themselves: ``({margin: value}, {margin: {path:
-    d margin / d parameter}})``. Compiled once per case structure and kept across
-    processes (:func:`deployjax.stored_jit`)."""
-    paths = tuple(parameter_paths(case))
-    values, jacobian = jax.device_get(_margin_jacobian(case, paths))
-    jacobian = np.asarray(jacobian)
-    return (
-        {name: float(values[i]) for i, name in enumerate(CONSTRAINTS)},
-        {
-            name: {p: float(jacobian[i, j]) for j, p in enumerate(paths)}
-            for i, name in enumerate(CONSTRAINTS)
-        },
-    )

@@ -23,11 +23,10 @@ from deployjax import (
     check_design_variable,
     get_parameter,
     physical_range,
-    set_parameter,
 )
-from deployjax._simulate import canonical_case
 
-from ._constraints import CONSTRAINTS, margin_jacobian
+from ._constraints import CONSTRAINTS
+from ._evaluator import OUTPUTS, Evaluator
 from ._variables import SYSTEM_VARIABLES, design_variables
 
 #: Each system's main design variable and the bounds searched by default (the first
@@ -96,27 +95,36 @@ class MinimumDesign:
         }
 
 
-class _Evaluator:
-    """Margins of the case with the variable set to a value, and their derivatives
-    (memoised): every evaluation is one call of the compiled margin Jacobian
-    (:func:`optimize._constraints.margin_jacobian`), so that a minimum design
-    compiles one function, not a plain simulation too."""
+class _Margins:
+    """The margins with the variable set to a value, and their derivatives
+    (memoised), from the program every design question shares
+    (:class:`optimize._evaluator.Evaluator`): one tangent, along the variable, per
+    value of the root finding; every parameter's derivative only at the answer."""
 
     def __init__(self, case: Case, variable: str):
-        self.case = canonical_case(case)
+        self.evaluator = Evaluator(case)
         self.variable = variable
-        self.cache: dict[float, tuple[dict[str, float], dict]] = {}
+        self.cache: dict[float, dict[str, float]] = {}
 
     def jacobian(self, value: float) -> dict[str, dict[str, float]]:
         """d margin / d parameter at ``value``, by margin and path."""
-        self(value)
-        return self.cache[value][1]
+        _, jacobian = self.evaluator.jacobian(
+            self.evaluator.with_values({self.variable: value})
+        )
+        paths = self.evaluator.paths
+        return {
+            name: {
+                p: float(jacobian[OUTPUTS.index(name), j]) for j, p in enumerate(paths)
+            }
+            for name in CONSTRAINTS
+        }
 
     def __call__(self, value: float) -> dict[str, float]:
         if value not in self.cache:
-            case = canonical_case(set_parameter(self.case, self.variable, value))
-            self.cache[value] = margin_jacobian(case)
-        return self.cache[value][0]
+            values = self.evaluator.with_values({self.variable: value})
+            out, _, _ = self.evaluator.along(values, self.variable)
+            self.cache[value] = {c: float(out[OUTPUTS.index(c)]) for c in CONSTRAINTS}
+        return self.cache[value]
 
 
 #: A variable with no bounds of its own is searched this factor either side of its
@@ -175,7 +183,7 @@ def _search_bounds(
 
 
 def _root(
-    evaluate: _Evaluator, name: str, low: float, high: float, xtol: float
+    evaluate: _Margins, name: str, low: float, high: float, xtol: float
 ) -> tuple[float, float]:
     """The sign change of margin ``name`` in [low, high] (negative at ``low``), by
     the Illinois variant of regula falsi: bracketing like bisection, superlinear like
@@ -248,7 +256,7 @@ def minimum_design(
     variable, (low, high), bounds_source = _search_bounds(
         case, system, variable, bounds
     )
-    evaluate = _Evaluator(case, variable)
+    evaluate = _Margins(case, variable)
 
     points = list(np.geomspace(low, high, grid))
     met = np.array([[evaluate(v)[c] >= 0 for c in CONSTRAINTS] for v in points])

@@ -12,9 +12,9 @@ Method:
    [0, 1] (logarithmic between positive bounds); multipliers are
    updated after each inner run and the penalty grows when the violation does not
    shrink, so the iterates converge onto the constraint boundary rather than near it.
-   Value and gradient come from one forward-mode pass through the diffrax simulation
-   (``jax.jacfwd``, a single ``jax.jvp`` for one variable), compiled once per case
-   structure.
+   Value and gradient come from forward-mode passes through the diffrax simulation,
+   one ``jax.jvp`` per design variable, by the program that minimum designs share
+   (``optimize._evaluator``), compiled once per case structure.
    The margins are the simulation's own: min T_V is the exact continuous-time
    minimum with its envelope-theorem derivative, smooth except where the location of
    the minimum jumps from one local minimum to another.

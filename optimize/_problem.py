@@ -4,7 +4,6 @@ with their Jacobians in z."""
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -13,14 +12,12 @@ from deployjax import (
     Case,
     DesignVariable,
     set_parameters,
-    simulate_case,
-    stored_jit,
 )
 from deployjax._simulate import canonical_case
 from deployjax._status import STATUS_NAMES
 
-from ._constraints import CONSTRAINTS, margins_from_result
-from ._objective import objective
+from ._constraints import CONSTRAINTS
+from ._evaluator import Evaluator
 
 
 def _design_values(z, lows, highs, log, xp=jnp):
@@ -44,29 +41,6 @@ def _design_coordinates(values, lows, highs, log):
     return np.clip((scaled - low) / (high - low), 0.0, 1.0)
 
 
-@stored_jit(name="optimize.evaluate")
-def _evaluate(z, case, lows, highs, paths, log):
-    """(objective and margins, their Jacobian in z, the run's status, min T_V and
-    deployment time), by forward mode."""
-    from deployjax import FORWARD_MODE
-
-    def outputs(z):
-        values = _design_values(z, lows, highs, log)
-        designed = set_parameters(case, {p: values[i] for i, p in enumerate(paths)})
-        result = simulate_case(designed, save_series=False, adjoint=FORWARD_MODE)
-        margins = margins_from_result(designed, result)
-        out = jnp.stack([objective(designed), *(margins[c] for c in CONSTRAINTS)])
-        nominal = {
-            "status": result.status._value,
-            "min_tension": result.min_tension,
-            "deployment_time": result.deployment_time,
-        }
-        return out, (out, nominal)
-
-    jacobian, (out, nominal) = _forward_jacobian(outputs, z)
-    return out, jacobian, nominal
-
-
 def nominal_summary(status, min_tension, deployment_time) -> dict:
     """A run's status (a code, or a :class:`deployjax.Status`), min T_V (N) and
     deployment time (s) as host values: what :meth:`DesignProblem.nominal`
@@ -77,20 +51,6 @@ def nominal_summary(status, min_tension, deployment_time) -> dict:
         "min_tension": float(min_tension),
         "deployment_time": float(deployment_time),
     }
-
-
-def _forward_jacobian(fn, z):
-    """``jax.jacfwd(fn, has_aux=True)(z)``; for one variable a single ``jax.jvp``.
-
-    jacfwd vmaps the JVP over the basis vectors, and batching the solver's loops
-    costs about as much tracing as the JVP itself: for one variable the plain JVP
-    traces and compiles in half the time (measured: 2.3 s + 3.5 s against
-    4.7 s + 4.1 s for the drogue), with the same values.
-    """
-    if z.shape != (1,):
-        return jax.jacfwd(fn, has_aux=True)(z)
-    out, tangent, aux = jax.jvp(fn, (z,), (jnp.ones_like(z),), has_aux=True)
-    return tangent[:, None], aux
 
 
 class DesignProblem:
@@ -106,9 +66,11 @@ class DesignProblem:
 
     def __init__(self, case: Case, variables: tuple[DesignVariable, ...]):
         self.original = case
-        # Compile for the case without its study settings (static structure the
-        # simulation does not read); the design is set by path.
-        self.case = canonical_case(case.without_study_settings())
+        # The program every design question shares, compiled for the case without
+        # its study settings (static structure the simulation does not read); the
+        # design is set by path.
+        self.evaluator = Evaluator(case)
+        self.case = self.evaluator.case
         self.paths = tuple(v.parameter for v in variables)
         self.lows = np.array([float(v.low) for v in variables])
         self.highs = np.array([float(v.high) for v in variables])
@@ -136,7 +98,7 @@ class DesignProblem:
     def precompile(self) -> None:
         """Trace the compiled evaluator now and compile it in a background thread
         (:meth:`deployjax.StoredFunction.precompile`), unless it is in the store."""
-        _evaluate.precompile(jnp.zeros(len(self.paths)), *self.compiled)
+        self.evaluator.precompile()
 
     def values(self, z) -> np.ndarray:
         return np.asarray(
@@ -145,8 +107,8 @@ class DesignProblem:
 
     @property
     def compiled(self) -> tuple:
-        """The arguments after z of the compiled evaluators: the case and the
-        design-coordinate map."""
+        """The arguments after z of a program compiled in design coordinates (the
+        robust problem's): the case and the design-coordinate map."""
         return (self.case, self.lows, self.highs, self.paths, self.log)
 
     def coordinates(self, values) -> np.ndarray:
@@ -158,13 +120,28 @@ class DesignProblem:
         return dict(zip(self.paths, map(float, self.values(z)), strict=True))
 
     def _run(self, z):
-        """The compiled evaluator at z (host arrays); the last call is remembered:
-        the optimizer verifies the point it has just evaluated."""
+        """The shared program at z, one call per design variable (host arrays):
+        outputs, d outputs / dz, the run's status and values. The last call is
+        remembered: the optimizer verifies the point it has just evaluated."""
         key = np.asarray(z, float).tobytes()
         if self._last is None or self._last[0] != key:
-            out, jacobian, nominal = _evaluate(jnp.asarray(z, float), *self.compiled)
+            design = self.values(z)
+            values = self.evaluator.with_values(
+                dict(zip(self.paths, design, strict=True))
+            )
+            # d value / dz of _design_values: (high - low), or value * ln(high/low).
+            log = np.array(self.log)
+            spans = np.where(
+                log,
+                design * np.log(np.where(log, self.highs / self.lows, 1.0)),
+                self.highs - self.lows,
+            )
+            columns = []
+            for path, span in zip(self.paths, spans, strict=True):
+                out, tangent, nominal = self.evaluator.along(values, path, span)
+                columns.append(tangent)
             nominal = {k: np.asarray(v) for k, v in nominal.items()}
-            self._last = (key, (np.asarray(out), np.asarray(jacobian), nominal))
+            self._last = (key, (out, np.stack(columns, axis=1), nominal))
         return self._last[1]
 
     def evaluate(self, z):
