@@ -2,13 +2,13 @@
 
 Two stores share one directory: JAX's persistent compilation cache (compiled XLA
 executables of plain jits: a new process skips compiling them) and, in its
-``exported/`` folder, deployjax's stored functions (:mod:`._store`: their compiled
+``exported/`` folder, deployjax's stored functions (`._store`: their compiled
 executables, so that a new process skips tracing and compiling). The
 directory is ``$DEPLOYJAX_CACHE_DIR``, else ``$XDG_CACHE_HOME/deployjax/jax``, else
 ``~/.cache/deployjax/jax``. Set ``DEPLOYJAX_NO_CACHE=1`` to turn both off.
 
 The command line turns the cache on at start. From Python, the first call of a
-stored function (e.g. :func:`deployjax.simulate`) turns it on, unless
+stored function (e.g. `deployjax.simulate`) turns it on, unless
 ``DEPLOYJAX_NO_CACHE`` is set or JAX's compilation cache is already configured
 (``jax_compilation_cache_dir``: then that one is used for executables).
 """
@@ -93,7 +93,7 @@ def _replace_damaged_entries() -> None:
 
 
 def store_directory() -> Path | None:
-    """The folder of traced programs (:mod:`._store`), or None when the caches are
+    """The folder of traced programs (`._store`), or None when the caches are
     off. Turns on the compilation cache first if nothing has configured one (a
     stored program without a compiled executable would still compile)."""
     if cache_disabled():

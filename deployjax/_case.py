@@ -76,7 +76,7 @@ class Simulation(eqx.Module):
             with status ``time_limit`` (s).
         rtol, atol: tolerances of the adaptive step-size controller (array leaves:
             changing them does not recompile; derivatives with respect to them are
-            not reported). ``rtol`` in :data:`RTOL_RANGE`, ``0 < atol <= 1e-3``.
+            not reported). ``rtol`` in `RTOL_RANGE`, ``0 < atol <= 1e-3``.
         max_steps: most solver steps per integration segment (static: changing it
             recompiles), 1 to 10^6. A run that needs more ends with status
             ``solver_failure``.
@@ -116,7 +116,7 @@ class Case(eqx.Module):
     ``mortar``, ``drogue`` and ``rocket`` are ``None`` when the case file has no
     table for them; the system named by ``deployment.system`` must be present.
     ``mortar_weight`` is ``None`` (the calibrated mortar weight model of
-    :class:`~deployjax._weights.MortarWeightModel`) unless the case file has a
+    [`MortarWeightModel`][deployjax.MortarWeightModel]) unless the case file has a
     ``[mortar_weight]`` table; only the weight estimates read it, not the simulation.
     ``optimize`` (the ``[optimize]`` table) is read only by the design optimizer and
     ``dispersions`` (``[[dispersions]]``) only by Monte-Carlo runs.

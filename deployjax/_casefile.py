@@ -1,9 +1,9 @@
-"""Case files: TOML in, a validated :class:`~deployjax.Case` out (and back).
+"""Case files: TOML in, a validated `Case` out (and back).
 
 A case file has one table per module of the case, its keys the module's field names
 (see ``cases/default.toml``, the built-in default). Everything is checked before a
 case is built: unknown keys, missing keys, types (a boolean is not a number), finite
-numbers and physical ranges. Every problem is a :class:`CaseError` whose message
+numbers and physical ranges. Every problem is a `CaseError` whose message
 names the offending key by its path, e.g.
 ``parachute.sections[1].mass: must be > 0, got -2.0``.
 
@@ -403,7 +403,7 @@ def _suggest(key: str, candidates) -> str:
 
 
 def _check_value(path: str, rule: Key, value: Any) -> Any:
-    """``value`` as the module field takes it, or a :class:`CaseError`."""
+    """``value`` as the module field takes it, or a `CaseError`."""
     if rule.type == "string":
         if not isinstance(value, str):
             raise CaseError(path, f"expected a string, got {_describe(value)}")
@@ -559,7 +559,7 @@ def check_design_variable(
     ``low .. high``: the rule of ``[[optimize.variables]]``, for every caller.
 
     The path must name a numeric parameter of the case (any system's table) outside
-    the settings tables (:data:`NOT_DESIGN_VARIABLES`); ``low < high`` when both are
+    the settings tables (`NOT_DESIGN_VARIABLES`); ``low < high`` when both are
     given, and each bound given must lie in the parameter's physical range.
 
     Raises:
@@ -808,7 +808,8 @@ def _build_case(data: Any, system: str | None, source: str) -> Case:
 def loads_case(
     text: str, *, system: str | None = None, source: str = "<string>"
 ) -> Case:
-    """A case from the text of a case file. See :func:`case_from_dict`.
+    """A case from the text of a case file. See
+    [`case_from_dict`][deployjax.case_from_dict].
 
     Raises:
         CaseError: the text is not valid TOML, or not a valid case.
@@ -823,7 +824,7 @@ def loads_case(
 
 
 def load_case(path: str | os.PathLike, *, system: str | None = None) -> Case:
-    """A case from a case file. See :func:`case_from_dict`.
+    """A case from a case file. See [`case_from_dict`][deployjax.case_from_dict].
 
     Raises:
         CaseError: the file cannot be read, is not valid TOML, or is not a valid case;
@@ -843,7 +844,7 @@ def load_case(path: str | os.PathLike, *, system: str | None = None) -> Case:
     return loads_case(text, system=system, source=source)
 
 
-#: The built-in default case file (a :class:`importlib.resources.abc.Traversable`).
+#: The built-in default case file (a `importlib.resources.abc.Traversable`).
 DEFAULT_CASE_FILE = resources.files(__package__).joinpath("cases", "default.toml")
 
 
@@ -892,7 +893,8 @@ def _plain(value: Any, path: str) -> Any:
 
 def case_to_dict(case: Case) -> dict[str, Any]:
     """A case as a dictionary shaped like a case file; the inverse of
-    :func:`case_from_dict`. Tables that are ``None`` are left out."""
+    [`case_from_dict`][deployjax.case_from_dict]. Tables that are ``None`` are left
+    out."""
     return _plain(case, "")
 
 
@@ -930,5 +932,5 @@ def dumps_case(case: Case) -> str:
 
 
 def save_case(case: Case, path: str | os.PathLike) -> None:
-    """Write a case to a case file; :func:`load_case` reads it back."""
+    """Write a case to a case file; [`load_case`][deployjax.load_case] reads it back."""
     Path(path).write_text(dumps_case(case), encoding="utf-8")

@@ -72,7 +72,7 @@ def _load_ground_test(args):
 
 
 def _check_outputs(files, *, inputs=(), plots=(), directories=()) -> None:
-    """The command's output options checked before any work (:mod:`._outputs`):
+    """The command's output options checked before any work (`._outputs`):
     a problem is a one-line error, exit 2."""
     from ._outputs import OutputError, check_outputs
 
@@ -109,7 +109,7 @@ def _write_outputs(
 
 
 def _write_and_say(command: str, writers) -> int:
-    """After a text result: write the outputs (:func:`_write_outputs`) and, when all
+    """After a text result: write the outputs (`_write_outputs`) and, when all
     were written, say where ("plot written to out.png")."""
     sys.stdout.flush()
     status = _write_outputs(command, writers)
@@ -471,7 +471,7 @@ _EXIT_INFEASIBLE = 1
 
 def _option_number(option: str, text: str, allow_zero: bool) -> float:
     """``text`` as a finite number, > 0 (or >= 0 with ``allow_zero``), else
-    :class:`_BadInput` naming ``option``."""
+    `_BadInput` naming ``option``."""
     import math
 
     try:

@@ -57,7 +57,7 @@ class OptimizeSettings(eqx.Module):
             carry the peak reaction load on the vehicle, per unit load (N/N); the
             objective is the system's hardware weight plus this times the reaction
             load of eq. (9). Default
-            :data:`DEFAULT_STRUCTURE_WEIGHT_PER_REACTION_LOAD`.
+            [`DEFAULT_STRUCTURE_WEIGHT_PER_REACTION_LOAD`][deployjax.DEFAULT_STRUCTURE_WEIGHT_PER_REACTION_LOAD].
         variables: extra design variables (``[[optimize.variables]]``), besides each
             system's own (mortar ejection velocity; drogue drag area; rocket total
             impulse and thrust).

@@ -2,7 +2,7 @@
 
 ``jax.distributed.initialize`` must run before anything initialises the XLA backend
 (the first JAX array or computation). Importing deployjax makes none; the command
-line calls :func:`initialize_distributed` first thing, which reads:
+line calls `initialize_distributed` first thing, which reads:
 
 * ``DEPLOYJAX_COORDINATOR``: ``host:port`` of process 0;
 * ``DEPLOYJAX_NUM_PROCESSES``: the number of processes;
@@ -10,7 +10,7 @@ line calls :func:`initialize_distributed` first thing, which reads:
 * ``DEPLOYJAX_CPUS`` (optional): the CPUs this process may run on, e.g. ``0,1``.
 
 ``deployjax montecarlo --processes N`` starts such a job on one machine itself
-(:func:`run_local_processes`): one process per share of the CPUs, each pinned to
+(`run_local_processes`): one process per share of the CPUs, each pinned to
 its share. On a CPU, XLA runs the thunks of one computation concurrently on a
 thread pool as large as the process's CPUs, and for the simulation's small
 per-step kernels the hand-offs between cores cost more than they gain (measured in
@@ -18,7 +18,7 @@ the README's "Benchmarks"); processes pinned to their own cores do not share
 anything but the final gather.
 
 On CPU the processes talk through the gloo collectives. From Python, call
-:func:`deployjax.initialize_distributed` (or ``jax.distributed.initialize``) before
+`deployjax.initialize_distributed` (or ``jax.distributed.initialize``) before
 any JAX computation.
 """
 
@@ -123,7 +123,7 @@ def _free_port() -> int:
 def local_environments(processes: int) -> list[dict[str, str]]:
     """The environments of a ``jax.distributed`` job of ``processes`` processes on
     this machine: this one's, with the ``DEPLOYJAX_*`` variables of each process
-    (coordinator on a free local port, each pinned to a :func:`cpu_shares` share)."""
+    (coordinator on a free local port, each pinned to a `cpu_shares` share)."""
     port = _free_port()
     return [
         dict(
@@ -140,7 +140,7 @@ def local_environments(processes: int) -> list[dict[str, str]]:
 def run_local_processes(argv: list[str], processes: int) -> int:
     """Run ``python -m deployjax *argv`` as a ``jax.distributed`` job of
     ``processes`` processes on this machine, each pinned to its share of the CPUs
-    (:func:`cpu_shares`). Process 0 reports on this process's stdout and stderr;
+    (`cpu_shares`). Process 0 reports on this process's stdout and stderr;
     the others' output is shown only if they fail. Returns the first non-zero exit
     status, else 0."""
     logs, runs = [], []

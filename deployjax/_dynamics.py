@@ -3,7 +3,7 @@
 The state is ``(x, rate, vehicle_velocity, altitude)``: deployed distance x (m),
 deployment rate xdot (m/s), vehicle speed v_v (m/s) and altitude h (m). Inside one
 integration segment the section being unfurled (and so m', F_fr and K) and the
-rocket's thrust are constant; a :class:`Segment` holds those piecewise-constant
+rocket's thrust are constant; a `Segment` holds those piecewise-constant
 values so that every right-hand side the solver sees is smooth.
 """
 
@@ -51,7 +51,8 @@ class Segment(eqx.Module):
 
 
 def segment_at(case: Case, section_index: IntScalar, burning: BoolScalar) -> Segment:
-    """The :class:`Segment` for section ``section_index`` (a traced integer is fine)."""
+    """The [`Segment`][deployjax.Segment] for section ``section_index`` (a traced
+    integer is fine)."""
     parachute = case.parachute
     lengths = parachute.lengths
     masses = parachute.masses
@@ -214,14 +215,16 @@ class AbstractDynamics(eqx.Module):
 
 
 class FlightDynamics(AbstractDynamics):
-    """Deployment in flight: eqs. (1), (2) and (4) (:func:`deployment_forces`)."""
+    """Deployment in flight: eqs. (1), (2) and (4)
+    ([`deployment_forces`][deployjax.deployment_forces])."""
 
     def forces(self, time, state, case, segment) -> Forces:
         return deployment_forces(time, state, case, segment)
 
 
 class GroundTestDynamics(AbstractDynamics):
-    """The vertical ground test: eq. (C1) (:func:`ground_test_forces`)."""
+    """The vertical ground test: eq. (C1)
+    ([`ground_test_forces`][deployjax.ground_test_forces])."""
 
     def forces(self, time, state, case, segment) -> Forces:
         return ground_test_forces(time, state, case, segment)

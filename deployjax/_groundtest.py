@@ -3,12 +3,12 @@ unfurling resistance (F_fr and K of eq. 8) from a measured motion x(t).
 
 Three ways to get F_fr and K out of a test, from the report's to the modern one:
 
-* :func:`resistance_from_motion`, eq. (C2): the resistance at every measured point,
+* `resistance_from_motion`, eq. (C2): the resistance at every measured point,
   from x(t) differentiated numerically.
-* :func:`two_point_solution`, eqs. (C4)-(C5): F_fr and K of one interval from the
+* `two_point_solution`, eqs. (C4)-(C5): F_fr and K of one interval from the
   resistance at two points. The quadratic behind (C4) has two roots that both fit the
   two points exactly; both are returned.
-* :func:`fit_resistance`: least squares over the whole measured history, every
+* `fit_resistance`: least squares over the whole measured history, every
   section at once, by differentiating the ground-test simulation (Levenberg-Marquardt
   with forward-mode derivatives through diffrax), with standard errors from the
   Jacobian.
@@ -48,7 +48,8 @@ def simulate_ground_test(case: Case, *, sample_times=None) -> DeploymentResult:
     The case describes the test: its atmosphere (at ``flight.altitude``) and
     ``planet.gravity`` are the test site's, its ``[mortar]`` or ``[rocket]`` table the
     ejection; the vehicle is held fixed (``[vehicle]`` and ``flight.velocity`` are not
-    used). Returns the same :class:`DeploymentResult` as a flight simulation.
+    used). Returns the same [`DeploymentResult`][deployjax.DeploymentResult] as a flight
+    simulation.
     """
     check_ground_test_case(case)
     return simulate(case, dynamics=GROUND_TEST, sample_times=sample_times)
@@ -90,8 +91,9 @@ def resistance_from_motion(case: Case, time, x, *, window: int = 25):
     """Unfurling resistance F_re at each measured point, eq. (C2) (N).
 
     ``F_re = F_T - m_e (xddot + g) - rho xdot^2 / 2 [(C_D A)_b + (C_D A)_r]``, with
-    xdot and xddot from :func:`local_derivatives` of the measured x(t), m_e from the
-    furled mass at x (eq. A5) and, for a rocket, its mass and thrust at t.
+    xdot and xddot from [`local_derivatives`][deployjax.local_derivatives] of the
+    measured x(t), m_e from the furled mass at x (eq. A5) and, for a rocket, its mass
+    and thrust at t.
 
     Returns ``(rate, resistance)`` as NumPy arrays.
     """
@@ -183,9 +185,12 @@ def two_point_solution(
     """F_fr and K of one interval from the resistance at two points, eqs. (C4)-(C5).
 
     Args:
-        rate_1, rate_2: deployment rates xdot at the two points (m/s), different.
-        resistance_1, resistance_2: F_re at the two points (N), e.g. from eq. (C2),
-            different.
+        rate_1: deployment rate xdot at the first point (m/s).
+        rate_2: deployment rate xdot at the second point (m/s), different from
+            ``rate_1``.
+        resistance_1: F_re at the first point (N), e.g. from eq. (C2).
+        resistance_2: F_re at the second point (N), different from
+            ``resistance_1``.
         ambient_pressure: p_inf at the test (Pa).
         bag_area: A_b (m^2).
     """
@@ -361,10 +366,11 @@ def fit_resistance(
     """Fit F_fr and K of every section the data cover to a measured ground test.
 
     Minimises the squared differences between the ground-test simulation (eq. C1,
-    :func:`simulate_ground_test`) and the measured positions x(t) (and, when given,
-    rates), over F_fr and K of each covered section at once. The section parameters
-    in ``case`` are the starting guesses. Levenberg-Marquardt (optimistix) on log F_fr
-    and log K, with forward-mode derivatives through the ODE solve. Standard errors
+    [`simulate_ground_test`][deployjax.simulate_ground_test]) and the measured positions
+    x(t) (and, when given, rates), over F_fr and K of each covered section at once. The
+    section parameters in ``case`` are the starting guesses. Levenberg-Marquardt
+    (optimistix) on log F_fr and log K, with forward-mode derivatives through the ODE
+    solve. Standard errors
     come from the Jacobian at the optimum: ``cov = s^2 (J^T J)^-1`` with ``s^2`` the
     residual variance. With rates, positions and rates are weighted by the inverse of
     their residual RMS from a first, positions-only fit.

@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-#: Fewest measured points :func:`read_measurements` accepts.
+#: Fewest measured points `read_measurements` accepts.
 MIN_POINTS = 10
 
 
@@ -19,8 +19,8 @@ def read_measurements(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
     The first line is a header naming the columns (any order; ``t`` and ``x``
     required, ``rate`` optional, nothing else). Every value must be a finite number,
-    ``t`` strictly increasing, and there must be at least :data:`MIN_POINTS` rows.
-    Raises :class:`MeasurementError` naming the file, line and column otherwise.
+    ``t`` strictly increasing, and there must be at least `MIN_POINTS` rows.
+    Raises `MeasurementError` naming the file, line and column otherwise.
     """
     name = os.fspath(path)
     try:
@@ -78,7 +78,7 @@ def read_measurements(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
 
 def write_measurements(path, time, x, rate=None) -> None:
-    """Write a ``t,x[,rate]`` CSV file (the format :func:`read_measurements` reads)."""
+    """Write a ``t,x[,rate]`` CSV file (the format `read_measurements` reads)."""
     columns = [("t", time), ("x", x)] + ([] if rate is None else [("rate", rate)])
     with open(path, "w", newline="") as handle:
         writer = csv.writer(handle)

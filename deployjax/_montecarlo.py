@@ -120,7 +120,7 @@ def _run_samples(indices, key, case, dispersions, lows, highs):
 
 def draw_samples(case: Case, indices, seed: int = 0) -> dict[str, np.ndarray]:
     """The dispersed parameter values of the given sample indices, by path (what
-    :func:`monte_carlo` simulates for those samples)."""
+    [`monte_carlo`][deployjax.monte_carlo] simulates for those samples)."""
     if not case.dispersions:
         raise ValueError("the case has no [[dispersions]]")
     lows, highs = _physical_bounds(case)
@@ -145,16 +145,16 @@ class MonteCarloResult:
         system: the system simulated.
         parameters: the dispersed parameters' paths.
         values: (samples, parameters) the drawn values.
-        status: (samples,) status codes (:data:`deployjax.Status` values).
+        status: (samples,) status codes ([`deployjax.Status`][deployjax.Status] values).
         deployment_time, min_tension, rate_at_end: (samples,) results (s, N, m/s).
         min_tension_required, max_deployment_time: the case's requirements.
         wall_time: wall time of the whole run (s), getting the compiled
             simulation ready included.
         compile_time: the part of ``wall_time`` spent getting the compiled
             simulation ready (s): tracing and compiling it, or loading it from the
-            store of compiled programs (:func:`deployjax.stored_jit`). Where the
-            store is not used (several devices or processes), the first chunk's
-            time, whose simulation it includes.
+            store of compiled programs ([`deployjax.stored_jit`][deployjax.stored_jit]).
+            Where the store is not used (several devices or processes), the first
+            chunk's time, whose simulation it includes.
     """
 
     seed: int
@@ -239,8 +239,9 @@ class MonteCarloResult:
 
     def quantiles(self) -> dict[str, dict[str, float | None]]:
         """p01 ... p99 of ``min_tension``, ``deployment_time`` and ``rate_at_end``
-        over the samples of :meth:`quantile_samples`; ``None`` where there are
-        none (e.g. every sample stalled)."""
+        over the samples of
+        [`quantile_samples`][deployjax.MonteCarloResult.quantile_samples]; ``None``
+        where there are none (e.g. every sample stalled)."""
         out = {}
         for name, counted in self.quantile_samples().items():
             values = getattr(self, name)[counted]
@@ -344,7 +345,7 @@ def _gather(outputs, samples: int, chunk: int, processes: int) -> list[np.ndarra
 
 class DispersionWarning(UserWarning):
     """A dispersion whose draws cannot change the Monte-Carlo results (see
-    :func:`unread_dispersions`)."""
+    [`unread_dispersions`][deployjax.unread_dispersions])."""
 
 
 #: Parameters the deployment run does not read: only the reaction load of eq. (9)
@@ -357,8 +358,8 @@ def unread_dispersions(case: Case) -> tuple[tuple[str, str], ...]:
     """The dispersed parameters that the run of ``case`` (its system) does not read,
     each with the reason: another system's table, a mortar dimension that only the
     reaction load uses, or the altitude in a constant atmosphere. Their draws
-    change no result; :func:`monte_carlo` warns about each
-    (:class:`DispersionWarning`)."""
+    change no result; [`monte_carlo`][deployjax.monte_carlo] warns about each
+    ([`DispersionWarning`][deployjax.DispersionWarning])."""
     from ._systems import SYSTEMS
 
     system = case.deployment.system
@@ -509,7 +510,7 @@ def _smooth_failure(result, case, smoothing):
 
 def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing, modes):
     """Weighted sums of the smoothed indicators of ``modes`` (indices into
-    :data:`FAILURE_MODES`) over a chunk, as a function of x."""
+    `FAILURE_MODES`) over a chunk, as a function of x."""
 
     from ._simulate import FORWARD_MODE
 
@@ -560,7 +561,7 @@ def failure_sensitivity(
 ) -> dict:
     """d P(failure) / d parameter by differentiating smoothed failure indicators
     over a fixed set of draws (common random numbers: samples 0 .. samples - 1 of
-    ``seed``, as :func:`monte_carlo` draws them).
+    ``seed``, as [`monte_carlo`][deployjax.monte_carlo] draws them).
 
     Args:
         case: a case with ``[[dispersions]]``.
@@ -569,17 +570,19 @@ def failure_sensitivity(
         samples: the number of draws.
         seed: the seed.
         chunk_size: samples per compiled batch.
-        smoothing: widths of the logistic indicators, as :data:`SMOOTHING` (slack:
-            N of tension below ``min_tension``; stall: m of missing length; late: s
-            past ``max_deployment_time``). Narrower is less biased and noisier.
-        modes: the failure modes to compute (of :data:`FAILURE_MODES`).
+        smoothing: widths of the logistic indicators, as
+            [`SMOOTHING`][deployjax.SMOOTHING] (slack: N of tension below
+            ``min_tension``; stall: m of missing length; late: s past
+            ``max_deployment_time``). Narrower is less biased and noisier.
+        modes: the failure modes to compute (of
+            [`FAILURE_MODES`][deployjax.FAILURE_MODES]).
 
     Returns:
         ``{"smoothed": {mode: P}, "gradient": {mode: {path: dP/dp}}}`` for the
         ``modes``. The smoothed probabilities differ
-        from :func:`monte_carlo`'s counts by the smoothing bias; the gradient is the
-        exact derivative of the smoothed estimate (checked against central
-        differences with the same draws).
+        from [`monte_carlo`][deployjax.monte_carlo]'s counts by the smoothing bias; the
+        gradient is the exact derivative of the smoothed estimate (checked against
+        central differences with the same draws).
     """
     if not case.dispersions:
         raise ValueError("the case has no [[dispersions]] to draw from")

@@ -3,7 +3,7 @@
 The leaf ``case.parachute.sections[0].length`` has the path
 ``parachute.sections[0].length``. Paths are what the command line, the optimizer's
 design variables, Monte-Carlo dispersions and gradient reports use to name a
-parameter; :func:`set_parameter` changes one without changing the pytree structure,
+parameter; `set_parameter` changes one without changing the pytree structure,
 so a jitted function is not recompiled.
 """
 
@@ -37,8 +37,8 @@ __all__ = [
 
 
 class ParameterPathError(CaseError, KeyError):
-    """A path that names no numeric parameter of the case (a :class:`CaseError` and a
-    :class:`KeyError`)."""
+    """A path that names no numeric parameter of the case (a
+    [`CaseError`][deployjax.CaseError] and a `KeyError`)."""
 
     __str__ = CaseError.__str__
 
@@ -171,7 +171,7 @@ def get_parameter(case: Case, path: str) -> jax.Array:
 
     Raises:
         ParameterPathError: ``path`` names no numeric parameter (also a ``KeyError``
-            and a :class:`CaseError`).
+            and a [`CaseError`][deployjax.CaseError]).
     """
     known = parameter_paths(case, system="all")
     if path not in known:
@@ -207,7 +207,7 @@ def set_parameters(case: Case, values: Mapping[str, Any]) -> Case:
 def set_parameter(case: Case, path: str, value: Any) -> Case:
     """``case`` with the parameter at ``path`` replaced by ``value``.
 
-    See :func:`set_parameters`.
+    See [`set_parameters`][deployjax.set_parameters].
     """
     return set_parameters(case, {path: value})
 
@@ -221,7 +221,7 @@ def gradient_by_path(
         gradient_case: a pytree shaped like ``case``, e.g. ``jax.grad(f)(case)`` or
             ``eqx.filter_grad(f)(case)`` (whose ``None`` leaves count as zero).
         case: the case the gradient was taken at; gives the paths.
-        system: as for :func:`parameter_paths`.
+        system: as for [`parameter_paths`][deployjax.parameter_paths].
 
     Returns:
         ``{path: derivative}`` for every path of ``parameter_paths(case, system=...)``.

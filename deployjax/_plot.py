@@ -108,7 +108,7 @@ def plot_deployment(
 def plot_fit(fit, time, x, path: str | Path | None = None, *, rate=None):
     """The measured ground-test motion against the fitted model, and the residuals.
 
-    ``fit`` is a :class:`~deployjax.FitResult`; ``time``, ``x`` (and ``rate``) the
+    ``fit`` is a `FitResult`; ``time``, ``x`` (and ``rate``) the
     measurements. Saves to ``path`` when given; returns the figure.
     """
     import matplotlib

@@ -105,8 +105,8 @@ def flight_ejection_feasible(
     only when the flight ambient pressure exceeds the ground-test pressure by more
     than ``(1/2) (m_p)_G (Delta v)_G^2 / (A_M L)``: the ambient pressure then does more
     work against the pack than the ground-test mortar delivered. Same arguments as
-    :func:`flight_ejection_velocity` (the flight pack and vehicle weights do not
-    matter, they are taken for a uniform signature).
+    [`flight_ejection_velocity`][deployjax.flight_ejection_velocity] (the flight pack
+    and vehicle weights do not matter, they are taken for a uniform signature).
     """
     del flight_pack_weight, vehicle_weight
     bracket = _ground_bracket(
@@ -133,7 +133,7 @@ def flight_ejection_velocity(
     gravity: FloatScalarLike = STANDARD_GRAVITY,
 ) -> FloatScalar:
     """(Delta v)_F, the ejection velocity in flight predicted from a ground test,
-    eq. (10) (= eq. D6) (m/s)::
+    eq. (10) (= eq. D6) (m/s):
 
         (Delta v)_F = ( [(W_p)_G / (W_p)_F] [1 + (W_p)_F / W_v]
                         { (Delta v)_G^2 + 2 [(p_inf)_G - (p_inf)_F] A_M L / (m_p)_G }
@@ -141,15 +141,16 @@ def flight_ejection_velocity(
 
     with (m_p)_G = (W_p)_G / g. (Delta v)_F is the pack's velocity relative to the
     vehicle just after ejection, v_v - v_p > 0 (the pack leaves rearward), from the
-    energy and momentum balances (D2)-(D5), see :func:`flight_ejection_balance`. It
-    assumes the mortar-tube pressure-displacement history in flight is that of the
-    ground test (the ground test is vertical, against a fixed mortar).
+    energy and momentum balances (D2)-(D5), see
+    [`flight_ejection_balance`][deployjax.flight_ejection_balance]. It assumes the
+    mortar-tube pressure-displacement history in flight is that of the ground test (the
+    ground test is vertical, against a fixed mortar).
 
     Infeasible ejection: where the braces are <= 0 (see
-    :func:`flight_ejection_feasible`) the formula has no real value; this function then
-    returns 0.0 (and a zero gradient) rather than NaN. Check
-    :func:`flight_ejection_feasible`, which takes the same arguments, before trusting a
-    zero.
+    [`flight_ejection_feasible`][deployjax.flight_ejection_feasible]) the formula has no
+    real value; this function then returns 0.0 (and a zero gradient) rather than NaN.
+    Check [`flight_ejection_feasible`][deployjax.flight_ejection_feasible], which takes
+    the same arguments, before trusting a zero.
 
     Args:
         ground_pack_weight: pack weight in the ground test (W_p)_G (N).
@@ -223,7 +224,7 @@ def flight_ejection_balance(
     """The pack and vehicle velocities after ejection, from eqs. (D2)-(D5) directly.
 
     A route to eq. (10) that keeps the absolute velocities, without the report's
-    final form (D6)::
+    final form (D6):
 
         (E)_G = (1/2) (m_p)_G (Delta v)_G^2                                  (D3)
         (E)_F = (E)_G + [(p_inf)_G - (p_inf)_F] A_M L                        (D2)
@@ -236,7 +237,7 @@ def flight_ejection_balance(
     (E)_F = (1/2) (m_p)_F u_p^2 + (1/2) m_v u_v^2
     = (1/2) (m_p)_F [1 + (m_p)_F / m_v] u_p^2. Of its two roots, one throws the pack
     forward and one rearward; the pack is ejected rearward (against the flight
-    direction, into the wake), so u_p < 0::
+    direction, into the wake), so u_p < 0:
 
         u_p = -(2 (E)_F / ((m_p)_F [1 + (m_p)_F / m_v]))^(1/2),
         u_v = -((m_p)_F / m_v) u_p > 0,
@@ -249,10 +250,17 @@ def flight_ejection_balance(
     pack: ``feasible`` is false and both velocities are (v_v)_o.
 
     Args:
-        ground_pack_weight .. stroke, gravity: as for
-            :func:`flight_ejection_velocity` (N, N, N, m/s, Pa, Pa, m^2, m, m/s^2).
+        ground_pack_weight: (W_p)_G, as for `flight_ejection_velocity` (N).
+        flight_pack_weight: (W_p)_F, as for `flight_ejection_velocity` (N).
+        vehicle_weight: W_v, as for `flight_ejection_velocity` (N).
+        ground_velocity: (Delta v)_G, as for `flight_ejection_velocity` (m/s).
+        ground_pressure: (p_inf)_G, as for `flight_ejection_velocity` (Pa).
+        flight_pressure: (p_inf)_F, as for `flight_ejection_velocity` (Pa).
+        bore_area: A_M, as for `flight_ejection_velocity` (m^2).
+        stroke: L, as for `flight_ejection_velocity` (m).
         initial_velocity: (v_v)_o, the velocity of vehicle and pack just before
             ejection (m/s).
+        gravity: as for `flight_ejection_velocity` (m/s^2).
     """
     ground_pack_mass = ground_pack_weight / gravity
     pack_mass = flight_pack_weight / gravity

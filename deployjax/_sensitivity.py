@@ -21,7 +21,7 @@ _NOT_REPORTED = (
 )
 #: The results whose sensitivities are reported, in order.
 SENSITIVITY_OUTPUTS: tuple[str, ...] = ("deployment_time", "rate_at_end", "min_tension")
-#: Every differentiable scalar result :func:`result_jacobian` returns.
+#: Every differentiable scalar result `result_jacobian` returns.
 DIFFERENTIABLE_OUTPUTS: tuple[str, ...] = (
     *SENSITIVITY_OUTPUTS,
     "deployed_length",
@@ -30,7 +30,7 @@ DIFFERENTIABLE_OUTPUTS: tuple[str, ...] = (
 
 
 def reported_paths(case: Case) -> tuple[str, ...]:
-    """The parameters whose derivatives :func:`sensitivities` reports: every numeric
+    """The parameters whose derivatives `sensitivities` reports: every numeric
     parameter the simulation of ``case`` reads (its active system's table, not the
     other systems', ``[constraints]`` nor the solver's tolerances)."""
     return tuple(p for p in parameter_paths(case) if not p.startswith(_NOT_REPORTED))
@@ -59,18 +59,18 @@ _stored_jacobian = StoredFunction(_jacobian, name="deployjax.result_jacobian")
 def result_jacobian(
     case: Case, paths: tuple[str, ...] | None = None
 ) -> tuple[dict[str, float], dict[str, dict[str, float]], int]:
-    """The results of :data:`DIFFERENTIABLE_OUTPUTS` and their derivatives.
+    """The results of `DIFFERENTIABLE_OUTPUTS` and their derivatives.
 
     Args:
         case: the case.
         paths: the parameters to differentiate with respect to (default
-            :func:`reported_paths`).
+            `reported_paths`).
 
     Returns:
         ``(values, jacobian, status)``: ``{output: value}``, ``{output: {path:
         d output / d parameter}}`` and the run's status code, by forward-mode
         differentiation through the simulation (compiled once per case structure
-        and set of paths, and kept across processes, :mod:`._store`).
+        and set of paths, and kept across processes, `._store`).
     """
     if paths is None:
         paths = reported_paths(case)

@@ -66,7 +66,8 @@ class Series(eqx.Module):
 
     Arrays have a leading axis of segments and a second axis of saved points; unused
     points hold ``inf`` in ``time`` and ``valid`` is False there. Use
-    :meth:`DeploymentResult.history` to get them as flat NumPy arrays.
+    [`DeploymentResult.history`][deployjax.DeploymentResult.history] to get them as flat
+    NumPy arrays.
 
     Attributes:
         time: s. state: ``(x, rate, vehicle_velocity, altitude)``.
@@ -102,7 +103,7 @@ class DeploymentResult(eqx.Module):
     """The outcome of one deployment run (or, under vmap, of a batch).
 
     Attributes:
-        status: how the run ended (:class:`Status`).
+        status: how the run ended ([`Status`][deployjax.Status]).
         deployment_time: time of full stretch, stall or time limit (s).
         deployed_length: x at the end (m).
         rate_at_end: deployment rate at the end (m/s).
@@ -250,11 +251,11 @@ def _runge_kutta(state, t0, t1, args, substeps: int = 4):
 
 
 def _refine_minimum(args, minimum: "TensionMinimum"):
-    """Polish an interior minimum of T_V found by the tracker (:mod:`._tracking`).
+    """Polish an interior minimum of T_V found by the tracker (`._tracking`).
 
     The cubic's estimate t* of the minimum's time is kept fixed (no gradient flows
     through it: at a minimum dT_V/dt = 0, the envelope theorem), the state is
-    integrated from the start of the step holding it to t* (:func:`_runge_kutta`),
+    integrated from the start of the step holding it to t* (`_runge_kutta`),
     and one Newton step on dT_V/dt = 0 gives ``T - T'^2 / (2 T'')``: the minimum to
     third order in the error of t*, with the exact envelope-theorem derivative.
     """
@@ -307,18 +308,20 @@ def simulate_case(
     Args:
         case: the case.
         save_series: keep the time histories at every solver step (``series``).
-        dynamics: :class:`FlightDynamics` (eqs. 1-2, the default) or
-            :class:`GroundTestDynamics` (the vertical ground test, eq. C1).
+        dynamics: [`FlightDynamics`][deployjax.FlightDynamics] (eqs. 1-2, the default)
+            or [`GroundTestDynamics`][deployjax.GroundTestDynamics] (the vertical ground
+            test, eq. C1).
         sample_times: optional increasing times (s) at which to report the state
             (``result.samples``), interpolated between solver steps (cubic Hermite).
         adjoint: how diffrax differentiates the solve. The default (``None``,
-            :data:`REVERSE_MODE`) supports reverse mode (``jax.grad``);
-            :data:`FORWARD_MODE` (``diffrax.ForwardMode()``) supports forward mode
+            `REVERSE_MODE`) supports reverse mode (``jax.grad``);
+            `FORWARD_MODE` (``diffrax.ForwardMode()``) supports forward mode
             (``jax.jvp``, ``jax.jacfwd``), which every derivative deployjax and
             optimize compute use.
 
-    Not jitted: :func:`simulate` is the jitted entry point. Differentiable with
-    respect to every array leaf of ``case``, vmappable over stacked cases.
+    Not jitted: [`simulate`][deployjax.simulate] is the jitted entry point.
+    Differentiable with respect to every array leaf of ``case``, vmappable over stacked
+    cases.
     """
     import diffrax
 
@@ -527,7 +530,7 @@ def simulate_case(
     )
 
 
-#: Jitted, with the traced program kept on disk per case structure (:mod:`._store`).
+#: Jitted, with the traced program kept on disk per case structure (`._store`).
 _simulate_jit = StoredFunction(simulate_case, name="deployjax.simulate")
 
 
@@ -557,12 +560,13 @@ def simulate(
     sample_times: Float[Array, " samples"] | None = None,
     adjoint: "diffrax.AbstractAdjoint | None" = None,
 ) -> DeploymentResult:
-    """Simulate the deployment of ``case`` (jitted :func:`simulate_case`).
+    """Simulate the deployment of ``case`` (jitted
+    [`simulate_case`][deployjax.simulate_case]).
 
     Compiled once per case structure (number of sections, system, atmosphere model,
     solver settings) and reused for any parameter values. Under ``jax.vmap`` or
-    ``jax.grad`` call :func:`simulate_case` (or this function) inside your own
-    transformation.
+    ``jax.grad`` call [`simulate_case`][deployjax.simulate_case] (or this function)
+    inside your own transformation.
     """
     if sample_times is not None:
         sample_times = jnp.asarray(sample_times, dtype=float)

@@ -3,7 +3,7 @@
 JAX's persistent compilation cache lets a new process skip XLA's compilation, but
 never the tracing: turning ``simulate_case`` into a program costs seconds per
 function (nearly all of it inside ``diffrax.diffeqsolve``), in every process. A
-:class:`StoredFunction` is a filtered jit (array leaves of its arguments are traced,
+`StoredFunction` is a filtered jit (array leaves of its arguments are traced,
 everything else is static, as for ``equinox.filter_jit``) that also keeps the
 compiled executable on disk, one file per input *structure*
 (``jax.experimental.serialize_executable``). A later process with the same structure
@@ -11,7 +11,7 @@ loads the executable instead of tracing, lowering and compiling: the simulation'
 first answer takes a fraction of a second instead of seconds.
 
 The store is the folder ``exported/`` of the compilation cache directory
-(:mod:`._cache`). A file's name is the function's and a hash of everything the
+(`._cache`). A file's name is the function's and a hash of everything the
 executable depends on:
 the function, the static parts and the shapes and dtypes of its arguments, the
 source of deployjax and of the function's own package, the versions of the JAX
@@ -61,7 +61,7 @@ _ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
 #: compiled and used in memory, never stored.
 _HOST_CALLBACK = re.compile(r"custom_call @\w*callback")
 #: LAPACK's kernels are bound to the process when a program using them is lowered;
-#: a stored program that calls them needs that done first (:func:`_bind_lapack`).
+#: a stored program that calls them needs that done first (`_bind_lapack`).
 _LAPACK = re.compile(r"custom_call @lapack_")
 
 _statistics = {"loaded": 0, "stored": 0, "traced": 0}
@@ -228,7 +228,7 @@ def _without_host_callbacks(fn: Callable) -> Callable:
 
 class _Program:
     """A compiled executable over flat array inputs, and the skeleton of its
-    outputs (non-array parts, with :class:`_Slot` where the arrays go)."""
+    outputs (non-array parts, with `_Slot` where the arrays go)."""
 
     def __init__(self, compiled, skeleton: Any):
         self.compiled = compiled
@@ -244,7 +244,7 @@ class _Program:
 
 
 class _Pending:
-    """A program being compiled in a background thread (:meth:`precompile`)."""
+    """A program being compiled in a background thread (`precompile`)."""
 
     def __init__(self, future):
         self.future = future
@@ -293,9 +293,10 @@ class StoredFunction:
         """Get the program for these arguments ready without calling it: load it
         from the store, or trace it now and compile it in a background thread (a
         later call waits for it; ``wait=True`` waits now). Tracing the next program
-        while XLA compiles this one is how :func:`optimize.trade_study` prepares its
-        three systems. Returns False when the store cannot be used for these
-        arguments (the first call then traces and compiles)."""
+        while XLA compiles this one is how
+        [`optimize.trade_study`][optimize.trade_study] prepares its three systems.
+        Returns False when the store cannot be used for these arguments (the first call
+        then traces and compiles)."""
         found = self._find(args, kwargs, background=True)
         if found is None:
             return False
@@ -434,7 +435,7 @@ def _write(path: Path, payload: bytes) -> None:
 
 
 def stored_jit(fn: Callable | None = None, *, name: str | None = None):
-    """Decorator: :class:`StoredFunction` of ``fn``."""
+    """Decorator: [`StoredFunction`][deployjax.StoredFunction] of ``fn``."""
     if fn is None:
         return functools.partial(stored_jit, name=name)
     return StoredFunction(fn, name)

@@ -86,8 +86,9 @@ class Drogue(AbstractExtractionSystem):
             ejection.
         stroke: stroke of the drogue's mortar L (m), for its reaction load, eq. (9).
             Optional: ``None`` (the key left out of the case file) means
-            :data:`DEFAULT_DROGUE_STROKE`, 0.3 m, and adds no parameter to the case;
-            see :attr:`effective_stroke`. The simulation does not read it.
+            `DEFAULT_DROGUE_STROKE`, 0.3 m, and adds no parameter to the case;
+            see [`effective_stroke`][deployjax.Drogue.effective_stroke]. The simulation
+            does not read it.
     """
 
     kind: ClassVar[str] = "drogue"
@@ -99,7 +100,7 @@ class Drogue(AbstractExtractionSystem):
 
     @property
     def effective_stroke(self) -> FloatScalar:
-        """``stroke``, or :data:`DEFAULT_DROGUE_STROKE` when it is ``None`` (m)."""
+        """``stroke``, or `DEFAULT_DROGUE_STROKE` when it is ``None`` (m)."""
         if self.stroke is None:
             return jnp.asarray(DEFAULT_DROGUE_STROKE, dtype=float)
         return self.stroke
@@ -169,6 +170,8 @@ class Rocket(AbstractExtractionSystem):
         return thrust + self.wake_factor * self.drag_area * dynamic_pressure
 
 
+#: The extraction system classes by their ``kind`` (the ``[deployment] system`` of a
+#: case file).
 SYSTEMS: dict[str, type[AbstractExtractionSystem]] = {
     cls.kind: cls for cls in (Mortar, Drogue, Rocket)
 }

@@ -12,7 +12,7 @@ T_V at every accepted step's end and of the minimum of the cubic Hermite interpo
 sign from negative to positive. A step is only *settled* into the running minimum when
 the solver takes the next one: the last accepted step may reach past an event (the
 section's end, a stall), and diffrax ends the solve there by interpolation, so its
-interval is closed afterwards with the state at the event (:func:`close`).
+interval is closed afterwards with the state at the event (`close`).
 """
 
 import diffrax
@@ -124,8 +124,8 @@ class TrackingSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolv
     """A diffrax solver that wraps another and tracks the minimum of T_V.
 
     ``args`` of the solve must be ``(case, segment, dynamics)``, the arguments of
-    :func:`~deployjax._dynamics.tension_and_rate`. Read the result with
-    ``SaveAt(solver_state=True)`` and :func:`close`.
+    `tension_and_rate`. Read the result with
+    ``SaveAt(solver_state=True)`` and `close`.
     """
 
     solver: diffrax.AbstractSolver
@@ -212,7 +212,7 @@ class TrackingSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolv
 
 
 def tracking_solver(adjoint: diffrax.AbstractAdjoint) -> TrackingSolver:
-    """Tsit5 wrapped in a :class:`TrackingSolver`, with the stage loop's kind set as
+    """Tsit5 wrapped in a `TrackingSolver`, with the stage loop's kind set as
     diffrax sets it for a bare Tsit5 under ``adjoint`` ("lax" for forward mode,
     "bounded" for DirectAdjoint, the default "checkpointed" otherwise)."""
     if isinstance(adjoint, diffrax.ForwardMode):
@@ -224,7 +224,7 @@ def tracking_solver(adjoint: diffrax.AbstractAdjoint) -> TrackingSolver:
 
 def close(solver_state, final_time, final_tension, final_slope) -> TensionMinimum:
     """The minimum over the whole solve, from the final ``solver_state`` of a
-    :class:`TrackingSolver` and T_V, dT_V/dt at the solve's end (which may lie inside
+    `TrackingSolver` and T_V, dT_V/dt at the solve's end (which may lie inside
     the last step, at an event)."""
     _, tracker = solver_state
     return tracker.minimum.with_interval(

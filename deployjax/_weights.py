@@ -3,7 +3,7 @@
 The mortar weight model is an empirical fit to the one table of mortar weights in
 TN D-5619 (Planetary Entry Parachute Program mortars); the drogue and the extractor
 rocket are weighed by the report's eqs. (11) and (12), and the reaction load on the
-vehicle is eq. (9). See :mod:`deployjax._relations` for the equations themselves.
+vehicle is eq. (9). See `deployjax._relations` for the equations themselves.
 
 Weights are *Earth weights*, mass times standard gravity g0 = 9.80665 m/s^2,
 whatever ``planet.gravity`` is: the report's table and eqs. (11)-(12) are in Earth
@@ -84,8 +84,8 @@ class MortarWeightModel(eqx.Module):
     (334, 105) N, giving W_m = 52.04 N + 0.1759 W_p (residuals -2.3, +8.1, -5.8 N).
     The intercept stands for the fixed hardware (breech, gas generator, cover); a line
     through the origin misses the lightest mortar by 17 N. The fit is valid only in
-    :data:`CALIBRATED_PACK_WEIGHT` and :data:`CALIBRATED_EJECTION_VELOCITY`; see
-    :func:`mortar_weight_extrapolating`.
+    `CALIBRATED_PACK_WEIGHT` and `CALIBRATED_EJECTION_VELOCITY`; see
+    [`mortar_weight_extrapolating`][deployjax.mortar_weight_extrapolating].
 
     A case can override the coefficients with an optional ``[mortar_weight]`` table
     (keys ``intercept``, N, and ``slope``, N/N); both are array leaves, so they can be
@@ -106,9 +106,10 @@ def mortar_weight(
     """W_m = intercept + slope W_p (N), the empirical mortar weight model.
 
     Calibrated on the report's table of mortar weights (section "Forced ejection
-    systems"); see :class:`MortarWeightModel`. Independent of the ejection velocity
-    within the calibrated range; outside it (see :func:`mortar_weight_extrapolating`)
-    the value is an extrapolation.
+    systems"); see [`MortarWeightModel`][deployjax.MortarWeightModel]. Independent of
+    the ejection velocity within the calibrated range; outside it (see
+    [`mortar_weight_extrapolating`][deployjax.mortar_weight_extrapolating]) the value is
+    an extrapolation.
 
     Args:
         pack_weight: weight of the pack the mortar ejects W_p (N, Earth weight).
@@ -122,10 +123,11 @@ def mortar_weight(
 def mortar_weight_extrapolating(
     pack_weight: FloatScalarLike, ejection_velocity: FloatScalarLike
 ) -> BoolScalar:
-    """Whether :func:`mortar_weight` is used outside its calibrated range.
+    """Whether [`mortar_weight`][deployjax.mortar_weight] is used outside its calibrated
+    range.
 
-    True when the pack weight is outside :data:`CALIBRATED_PACK_WEIGHT` (175 to
-    334 N) or the ejection velocity outside :data:`CALIBRATED_EJECTION_VELOCITY`
+    True when the pack weight is outside `CALIBRATED_PACK_WEIGHT` (175 to
+    334 N) or the ejection velocity outside `CALIBRATED_EJECTION_VELOCITY`
     (34 to 40 m/s), the ranges of the mortars the model was fitted to.
 
     Args:
@@ -189,14 +191,15 @@ def system_weight(case, system: str | None = None) -> dict[str, FloatScalar]:
     """The hardware weight of a deployment system, by component (N, Earth weights).
 
     * ``"mortar"``: ``{"mortar", "total"}``; the mortar that ejects the main pack,
-      :func:`mortar_weight` of :func:`main_pack_weight` (parachute plus bag).
+      [`mortar_weight`][deployjax.mortar_weight] of `main_pack_weight` (parachute plus
+      bag).
     * ``"drogue"``: ``{"drogue", "drogue_mortar", "total"}``; the drogue canopy by
-      eq. (11) with ``drogue.drag_area`` at :func:`dynamic_pressure_at_start`, and the
-      mortar that ejects the drogue, :func:`mortar_weight` of
-      :func:`drogue_pack_weight` (the drogue mass in the case is its pack). A drogue
+      eq. (11) with ``drogue.drag_area`` at `dynamic_pressure_at_start`, and the
+      mortar that ejects the drogue, [`mortar_weight`][deployjax.mortar_weight] of
+      `drogue_pack_weight` (the drogue mass in the case is its pack). A drogue
       pack is far lighter than the 175-334 N mortars the model was fitted to, so this
       term is an extrapolation (its intercept dominates); see
-      :func:`system_weight_extrapolating`.
+      [`system_weight_extrapolating`][deployjax.system_weight_extrapolating].
     * ``"rocket"``: ``{"rocket", "total"}``; the extractor rocket by eq. (12) from the
       ``[rocket]`` table.
 
@@ -205,7 +208,7 @@ def system_weight(case, system: str | None = None) -> dict[str, FloatScalar]:
     table, else the calibrated ones.
 
     Args:
-        case: a :class:`~deployjax.Case`.
+        case: a [`Case`][deployjax.Case].
         system: ``"mortar"``, ``"drogue"`` or ``"rocket"`` (its table must be in the
             case); ``None`` for ``case.deployment.system``.
     """
@@ -234,13 +237,15 @@ def system_weight(case, system: str | None = None) -> dict[str, FloatScalar]:
 def system_weight_extrapolating(
     case, system: str | None = None
 ) -> dict[str, BoolScalar]:
-    """Which components of :func:`system_weight` extrapolate the mortar weight model.
+    """Which components of [`system_weight`][deployjax.system_weight] extrapolate the
+    mortar weight model.
 
-    Same keys as :func:`system_weight`. A mortar component is flagged by
-    :func:`mortar_weight_extrapolating` with its pack weight and ejection velocity
-    (``mortar.ejection_velocity`` for the main mortar, ``drogue.initial_rate`` for the
-    drogue's mortar); the eq. (11) drogue and eq. (12) rocket carry no range in the
-    report and are never flagged. ``"total"`` is true when any component is.
+    Same keys as [`system_weight`][deployjax.system_weight]. A mortar component is
+    flagged by [`mortar_weight_extrapolating`][deployjax.mortar_weight_extrapolating]
+    with its pack weight and ejection velocity (``mortar.ejection_velocity`` for the
+    main mortar, ``drogue.initial_rate`` for the drogue's mortar); the eq. (11) drogue
+    and eq. (12) rocket carry no range in the report and are never flagged.
+    ``"total"`` is true when any component is.
     """
     system = _system_name(case, system)
     false = jnp.asarray(False)
@@ -273,7 +278,7 @@ def reaction_load(case, system: str | None = None) -> FloatScalar:
       ``mortar.ejection_velocity`` and ``mortar.stroke``.
     * ``"drogue"``: eq. (9) for the drogue's mortar, with ``drogue.mass``,
       ``drogue.initial_rate`` and ``drogue.stroke`` (0.3 m when the case file leaves
-      the optional key out; see :class:`~deployjax.Drogue`).
+      the optional key out; see [`Drogue`][deployjax.Drogue]).
     * ``"rocket"``: 0; an extractor rocket pulls the pack out by thrust and puts
       no ejection load on the vehicle (the report's "very light, if any").
 
@@ -282,8 +287,8 @@ def reaction_load(case, system: str | None = None) -> FloatScalar:
     tube pressure, the same in flight as on the ground.
 
     Args:
-        case: a :class:`~deployjax.Case`.
-        system: as for :func:`system_weight`.
+        case: a [`Case`][deployjax.Case].
+        system: as for [`system_weight`][deployjax.system_weight].
     """
     system = _system_name(case, system)
     if system == "mortar":

@@ -37,7 +37,8 @@ MARGIN_UNITS: dict[str, str] = {
 
 
 def margins_from_result(case: Case, result: DeploymentResult) -> dict[str, jax.Array]:
-    """The margins of :func:`constraint_margins` from a simulation of ``case``."""
+    """The margins of [`constraint_margins`][optimize.constraint_margins] from a
+    simulation of ``case``."""
     constraints = case.constraints
     reached = result.status == Status.full_stretch
     total_length = case.parachute.total_length
@@ -65,23 +66,25 @@ def constraint_margins(case: Case, *, adjoint=None) -> dict[str, jax.Array]:
       not continuous there: a run that only just stalls stops short where its
       rate touched zero, and one that only just meets ``simulation.time_limit``
       arrives at speed. The short branch is continuous up to the threshold
-      when the run meets the time limit, so :func:`optimize.minimum_design`
-      takes the sensitivities of a full-stretch minimum from that side.
+      when the run meets the time limit, so
+      [`optimize.minimum_design`][optimize.minimum_design] takes the sensitivities of a
+      full-stretch minimum from that side.
     * ``deployment_time``: ``constraints.max_deployment_time`` - the time of full
       stretch (s).
     * ``reaction_load``: ``constraints.max_reaction_load`` - the peak reaction load
       on the vehicle, eq. (9) (N).
 
-    Not jitted (see :func:`exact_margins`); ``adjoint`` as for
-    :func:`deployjax.simulate_case` (default reverse mode; ``deployjax.FORWARD_MODE``
-    for ``jax.jacfwd``).
+    Not jitted (see [`exact_margins`][optimize.exact_margins]); ``adjoint`` as for
+    [`deployjax.simulate_case`][deployjax.simulate_case] (default reverse mode;
+    ``deployjax.FORWARD_MODE`` for ``jax.jacfwd``).
     """
     result = simulate_case(case, save_series=False, adjoint=adjoint)
     return margins_from_result(case, result)
 
 
 def exact_margins(case: Case) -> dict[str, float]:
-    """:func:`constraint_margins` from the plain jitted :func:`deployjax.simulate`
+    """[`constraint_margins`][optimize.constraint_margins] from the plain jitted
+    [`deployjax.simulate`][deployjax.simulate]
     (compiled once per case structure, shared with every other caller): the check
     every reported design passes."""
     margins = margins_from_result(case, simulate(case, save_series=False))
@@ -106,12 +109,12 @@ def _margin_jacobian(case: Case, paths: tuple[str, ...]):
 def margin_jacobian(
     case: Case,
 ) -> tuple[dict[str, float], dict[str, dict[str, float]]]:
-    """Every margin of :func:`constraint_margins` and its derivatives with respect
-    to every parameter of :func:`deployjax.parameter_paths` (the active system's;
+    """Every margin of `constraint_margins` and its derivatives with respect
+    to every parameter of `deployjax.parameter_paths` (the active system's;
     requirements such as ``constraints.min_tension`` included), by forward-mode
     differentiation of the margins themselves: ``({margin: value}, {margin: {path:
     d margin / d parameter}})``. Compiled once per case structure and kept across
-    processes (:func:`deployjax.stored_jit`)."""
+    processes (`deployjax.stored_jit`)."""
     paths = tuple(parameter_paths(case))
     values, jacobian = jax.device_get(_margin_jacobian(case, paths))
     jacobian = np.asarray(jacobian)

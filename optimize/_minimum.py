@@ -31,7 +31,7 @@ from ._constraints import CONSTRAINTS, margin_jacobian
 from ._variables import SYSTEM_VARIABLES, design_variables
 
 #: Each system's main design variable and the bounds searched by default (the first
-#: of :data:`optimize.SYSTEM_VARIABLES`).
+#: of [`optimize.SYSTEM_VARIABLES`][optimize.SYSTEM_VARIABLES]).
 DESIGN_VARIABLES: dict[str, tuple[str, tuple[float, float]]] = {
     system: (path, (low, high))
     for system, ((path, low, high), *_) in SYSTEM_VARIABLES.items()
@@ -59,12 +59,12 @@ class MinimumDesign:
             ``binding`` is ``"lower_bound"`` or there is no value).
         bounds: the bounds searched.
         bounds_source: where they came from: ``"system"`` (the system's built-in
-            bounds, :data:`DESIGN_VARIABLES`), ``"case"`` (the case's
-            ``[[optimize.variables]]``), ``"given"`` (the caller's), or
+            bounds, [`DESIGN_VARIABLES`][optimize.DESIGN_VARIABLES]), ``"case"`` (the
+            case's ``[[optimize.variables]]``), ``"given"`` (the caller's), or
             ``"derived"`` (a decade either side of the case's value, within the
             parameter's physical range: a variable with no bounds of its own);
-            ``"<source>+given"`` when the caller gave one bound and the other came
-            from ``<source>``.
+            ``"<source>+given"`` when the caller gave one bound and the other came from
+            ``<source>``.
         evaluations: simulations run.
     """
 
@@ -99,7 +99,7 @@ class MinimumDesign:
 class _Evaluator:
     """Margins of the case with the variable set to a value, and their derivatives
     (memoised): every evaluation is one call of the compiled margin Jacobian
-    (:func:`optimize._constraints.margin_jacobian`), so that a minimum design
+    (`optimize._constraints.margin_jacobian`), so that a minimum design
     compiles one function, not a plain simulation too."""
 
     def __init__(self, case: Case, variable: str):
@@ -131,7 +131,7 @@ def _search_bounds(
     bounds: tuple[float | None, float | None] | None,
 ) -> tuple[str, tuple[float, float], str]:
     """The variable, the bounds searched and where they came from; ``ValueError``
-    (:class:`deployjax.CaseError`, naming ``variable`` or ``bounds``) for a path that
+    (`deployjax.CaseError`, naming ``variable`` or ``bounds``) for a path that
     cannot be a design variable of ``system`` or bounds outside its range."""
     own = {v.parameter: v for v in design_variables(case, system)}
     if variable is None:
@@ -219,11 +219,12 @@ def minimum_design(
         case: the case; its ``[constraints]`` table sets the requirements.
         system: the system to design (default: ``case.deployment.system``).
         variable: the design variable's parameter path (default: the system's, see
-            :data:`DESIGN_VARIABLES`).
+            [`DESIGN_VARIABLES`][optimize.DESIGN_VARIABLES]).
         bounds: (low, high) searched; either may be ``None`` (that bound from the
             defaults). Default: the case's ``[[optimize.variables]]`` entry for the
-            path, else the system's built-in bounds (:data:`DESIGN_VARIABLES`), else a
-            decade either side of the case's value (``bounds_source`` says which).
+            path, else the system's built-in bounds
+            ([`DESIGN_VARIABLES`][optimize.DESIGN_VARIABLES]), else a decade either side
+            of the case's value (``bounds_source`` says which).
         grid: geometric grid points that bracket the answer before root finding.
         xtol: relative tolerance on the value.
         sensitivities: also compute d value / d parameter (one forward-mode
@@ -240,7 +241,7 @@ def minimum_design(
     Sensitivities: at the root, ``m(value, p) = 0`` for the binding margin ``m``, so
     ``d value / d p = -(dm/dp) / (dm/d value)``, for ``full_stretch`` taken at the
     bracket's infeasible end (the margin's continuous side, see
-    :func:`optimize.constraint_margins`).
+    [`optimize.constraint_margins`][optimize.constraint_margins]).
     """
     if system is not None:
         case = case.with_system(system)

@@ -10,11 +10,12 @@ from deployjax._types import FloatScalar
 def weight_breakdown(case: Case) -> dict[str, jax.Array]:
     """The weight the design problems minimize, by component (N, Earth weights).
 
-    The hardware components of :func:`deployjax.system_weight` for
+    The hardware components of [`deployjax.system_weight`][deployjax.system_weight] for
     ``case.deployment.system`` (mortar; drogue and drogue mortar; rocket), plus
     ``"structure"``: ``optimize.structure_weight_per_reaction_load`` times the peak
-    reaction load on the vehicle (eq. (9), :func:`deployjax.reaction_load`), the
-    vehicle structure the system needs; and ``"total"``, their sum.
+    reaction load on the vehicle (eq. (9),
+    [`deployjax.reaction_load`][deployjax.reaction_load]), the vehicle structure the
+    system needs; and ``"total"``, their sum.
     """
     parts = system_weight(case)
     hardware = parts.pop("total")

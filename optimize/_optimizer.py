@@ -1,8 +1,8 @@
 """Gradient-based design of a deployment system with optax.
 
-The problem: minimize the objective (:func:`optimize.objective`, system weight plus
+The problem: minimize the objective (`optimize.objective`, system weight plus
 reaction-load structure) over the design variables, within their bounds, subject to
-the constraint margins of :func:`optimize.constraint_margins` being >= 0.
+the constraint margins of `optimize.constraint_margins` being >= 0.
 
 Method:
 
@@ -22,17 +22,17 @@ Method:
    (those with a positive multiplier or a near-zero margin), to a margin of 1e-8 of
    each constraint's scale.
 3. **Verification**: the simulation's margins at the polished point itself (the
-   compiled evaluator's values, the same simulation as :func:`optimize.exact_margins`
+   compiled evaluator's values, the same simulation as `optimize.exact_margins`
    without compiling the plain one too). A design
    that fails it is replaced by the point closest to it, on the segment to the best
    feasible iterate, that passes (bisection); with no feasible iterate at all the
    result is reported infeasible: the iterate that violates the fewest constraints
    (then the least), with every violated constraint and its margin. A design
    reported feasible always passes the simulation (the tests check it with
-   :func:`optimize.exact_margins`).
+   `optimize.exact_margins`).
 
-Robust design (``failure_probability``, :mod:`optimize._robust`) runs the same
-method on :class:`~optimize._robust.RobustProblem` (the smoothed failure probability
+Robust design (``failure_probability``, `optimize._robust`) runs the same
+method on `RobustProblem` (the smoothed failure probability
 over fixed draws, by forward mode), first on a subset of the draws, then verifies
 the design by an independent Monte Carlo and calibrates the surrogate's target
 against it.
@@ -116,14 +116,15 @@ class Iteration:
 
 @dataclasses.dataclass(frozen=True)
 class OptimizedDesign:
-    """The result of :func:`optimize_design`.
+    """The result of [`optimize_design`][optimize.optimize_design].
 
     Attributes:
         system: ``"mortar"``, ``"drogue"`` or ``"rocket"``.
         design: the design variables' values, by parameter path.
         bounds: each design variable's (low, high).
-        weight: the objective's components (:func:`optimize.weight_breakdown`, N),
-            ``"total"`` included.
+        weight: the objective's components
+            ([`optimize.weight_breakdown`][optimize.weight_breakdown], N), ``"total"``
+            included.
         objective: ``weight["total"]`` (N).
         feasible: whether the design meets every constraint in the plain simulation.
         status: the plain simulation's status at the design (``"full_stretch"``...).
@@ -136,7 +137,7 @@ class OptimizedDesign:
         at_bounds: design variables at one of their bounds.
         iterations: optimizer iterations (gradient evaluations) run.
         termination: why the (last) optimization round stopped, a key of
-            :data:`optimize.TERMINATIONS`.
+            [`optimize.TERMINATIONS`][optimize.TERMINATIONS].
         converged: whether it stopped because it converged (``"converged"`` or
             ``"stationary"``) rather than at its budget; an unconverged design is
             the best found so far: an infeasible one does not show that the system
@@ -233,27 +234,28 @@ def optimize_design(
         case: the case; its ``[constraints]`` are the requirements and its
             ``[optimize]`` table the structural allowance and extra variables.
         system: the system to design (default ``case.deployment.system``).
-        variables: the design variables (default :func:`optimize.design_variables`).
+        variables: the design variables (default
+            [`optimize.design_variables`][optimize.design_variables]).
         start: starting values by path (default: the case's values, clipped into the
             bounds).
         failure_probability: robust design: the largest allowed failure probability
-            P, or a :class:`optimize.ChanceConstraint` with the draws and the
-            verification settings. The constraints are then the smoothed failure
-            probability (slack lines, stall or lateness, the ``any`` mode of
-            :func:`deployjax.monte_carlo`) over a fixed batch of draws (common random
-            numbers) at most P, and the nominal reaction load; the design is then
-            verified by an independent Monte-Carlo run (``robust["verification"]``
-            of the result). If that run does not confirm P (its 95 % interval above
-            or around P), the surrogate's target is lowered and the design
-            re-optimized, up to three times; a design whose verification interval
-            lies above P is reported infeasible.
+            P, or a [`optimize.ChanceConstraint`][optimize.ChanceConstraint] with the
+            draws and the verification settings. The constraints are then the smoothed
+            failure probability (slack lines, stall or lateness, the ``any`` mode of
+            [`deployjax.monte_carlo`][deployjax.monte_carlo]) over a fixed batch of
+            draws (common random numbers) at most P, and the nominal reaction load; the
+            design is then verified by an independent Monte-Carlo run
+            (``robust["verification"]`` of the result). If that run does not confirm P
+            (its 95 % interval above or around P), the surrogate's target is lowered and
+            the design re-optimized, up to three times; a design whose verification
+            interval lies above P is reported infeasible.
         max_iterations: most evaluations (value and gradient) of the augmented
             Lagrangian phase, line-search trials included (per optimization round).
         max_step: longest step in normalised coordinates (the bounds are 0 and 1).
         tolerance: convergence tolerance: projected gradient of the inner problems,
             scaled violation and relative change of the objective between multiplier
             updates.
-        callback: called with every :class:`Iteration` (progress bars).
+        callback: called with every [`Iteration`][optimize.Iteration] (progress bars).
         verification_callback: robust design: called with (samples done, samples)
             during each verifying Monte-Carlo run (progress bars).
 

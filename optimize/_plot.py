@@ -28,8 +28,8 @@ def _save(fig, path):
 
 def plot_convergence(design, path: str | Path | None = None):
     """Objective, constraint margins and design variables against iteration for one
-    :class:`OptimizedDesign` (infeasible iterations shaded). Saves to ``path`` when
-    given; returns the figure."""
+    [`OptimizedDesign`][optimize.OptimizedDesign] (infeasible iterations shaded). Saves
+    to ``path`` when given; returns the figure."""
     plt = _pyplot(path)
     history = design.history
     it = np.array([h.iteration for h in history])

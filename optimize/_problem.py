@@ -1,4 +1,4 @@
-"""The design problem of :func:`optimize.optimize_design` in normalised coordinates:
+"""The design problem of `optimize.optimize_design` in normalised coordinates:
 the design variables mapped to z in [0, 1], and the objective and constraint margins
 with their Jacobians in z."""
 
@@ -35,7 +35,7 @@ def _design_values(z, lows, highs, log, xp=jnp):
 
 
 def _design_coordinates(values, lows, highs, log):
-    """Inverse of :func:`_design_values` (NumPy), clipped to [0, 1]."""
+    """Inverse of `_design_values` (NumPy), clipped to [0, 1]."""
     log = np.asarray(log)
     values = np.clip(values, lows, highs)
     low, high, scaled = (
@@ -68,8 +68,8 @@ def _evaluate(z, case, lows, highs, paths, log):
 
 
 def nominal_summary(status, min_tension, deployment_time) -> dict:
-    """A run's status (a code, or a :class:`deployjax.Status`), min T_V (N) and
-    deployment time (s) as host values: what :meth:`DesignProblem.nominal`
+    """A run's status (a code, or a `deployjax.Status`), min T_V (N) and
+    deployment time (s) as host values: what `DesignProblem.nominal`
     returns."""
     code = getattr(status, "_value", status)
     return {
@@ -95,7 +95,7 @@ def _forward_jacobian(fn, z):
 
 class DesignProblem:
     """The deterministic design problem in normalised coordinates (host side): the
-    objective and the margins of :data:`optimize.CONSTRAINTS` from the simulation.
+    objective and the margins of `optimize.CONSTRAINTS` from the simulation.
 
     Attributes:
         constraints: the names of the margins ``evaluate`` returns, in order.
@@ -135,7 +135,7 @@ class DesignProblem:
 
     def precompile(self) -> None:
         """Trace the compiled evaluator now and compile it in a background thread
-        (:meth:`deployjax.StoredFunction.precompile`), unless it is in the store."""
+        (`deployjax.StoredFunction.precompile`), unless it is in the store."""
         _evaluate.precompile(jnp.zeros(len(self.paths)), *self.compiled)
 
     def values(self, z) -> np.ndarray:
@@ -178,9 +178,9 @@ class DesignProblem:
         return canonical_case(set_parameters(self.case, self.design(z)))
 
     def verify(self, z) -> dict[str, float]:
-        """The simulation's margins at z (:func:`optimize.constraint_margins`), the
+        """The simulation's margins at z (`optimize.constraint_margins`), the
         values of the compiled evaluator: the same simulation as
-        :func:`optimize.exact_margins`, without compiling the plain one too."""
+        `optimize.exact_margins`, without compiling the plain one too."""
         out = self._run(z)[0]
         return {c: float(out[1 + i]) for i, c in enumerate(self.constraints)}
 

@@ -59,18 +59,20 @@ def confirmable_estimate(failure_probability: float, samples: int) -> float:
 
 @dataclasses.dataclass(frozen=True)
 class ChanceConstraint:
-    """A failure-probability requirement for :func:`optimize.optimize_design`.
+    """A failure-probability requirement for
+    [`optimize.optimize_design`][optimize.optimize_design].
 
     Attributes:
         failure_probability: the largest allowed probability (0 < P < 1) that a
             deployment fails (slack lines, stall or lateness: the ``any`` mode of
-            :func:`deployjax.monte_carlo`) under the case's ``[[dispersions]]``.
+            [`deployjax.monte_carlo`][deployjax.monte_carlo]) under the case's
+            ``[[dispersions]]``.
         draws: the fixed batch of draws (common random numbers: samples 0 .. draws - 1
             of ``seed``) over which the smoothed failure probability
-            (:func:`deployjax.failure_sensitivity`) is the optimizer's constraint
-            (default ``max(512, ceil(10 / P))``: about ten failures expected at P).
-            Each evaluation costs about 0.04 ms per draw on a 2-core CPU (one
-            design variable; forward mode, one tangent per variable).
+            ([`deployjax.failure_sensitivity`][deployjax.failure_sensitivity]) is the
+            optimizer's constraint (default ``max(512, ceil(10 / P))``: about ten
+            failures expected at P). Each evaluation costs about 0.04 ms per draw on a
+            2-core CPU (one design variable; forward mode, one tangent per variable).
         seed: the seed of those draws.
         verification_samples: the size of the independent Monte-Carlo run that
             verifies the design (default: ``ceil(200 / P)`` rounded up to a multiple
@@ -78,7 +80,7 @@ class ChanceConstraint:
         verification_seed: its seed (default ``seed + 1``: draws independent of the
             optimizer's).
         smoothing: widths of the smoothed indicators (default
-            :data:`deployjax.SMOOTHING`).
+            [`deployjax.SMOOTHING`][deployjax.SMOOTHING]).
         chunk_size: draws per compiled batch of the surrogate. With more than two
             chunks of draws the optimizer first converges on one eighth of them (at
             least one chunk: a subset of the same draws), then on all.

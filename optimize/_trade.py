@@ -143,7 +143,7 @@ class TradeStudy:
 
     Attributes:
         case_name: the case's name.
-        designs: system -> :class:`OptimizedDesign`.
+        designs: system -> [`OptimizedDesign`][optimize.OptimizedDesign].
         recommended: the lightest feasible system, ``None`` if none is feasible.
         reasons: the recommendation, then one sentence per system.
     """
@@ -244,18 +244,20 @@ def trade_study(
     **options,
 ) -> TradeStudy:
     """Optimize every system of the case (those with a table, or ``systems``) with
-    :func:`optimize_design` and recommend the lightest feasible one.
+    [`optimize_design`][optimize.optimize_design] and recommend the lightest feasible
+    one.
 
     Args:
         case: the case.
         systems: the systems to compare (default: every system the case has a table
             for).
-        callback: called with (system, :class:`Iteration`) at every iteration.
+        callback: called with (system, [`Iteration`][optimize.Iteration]) at every
+            iteration.
         verification_callback: robust designs: called with (system, samples done,
             samples) during each verifying Monte-Carlo run.
         starts: optional starting designs by system (as ``optimize_design``'s
             ``start``).
-        **options: passed to :func:`optimize_design`.
+        **options: passed to [`optimize_design`][optimize.optimize_design].
     """
     systems = _systems(case, systems)
     if options.get("failure_probability") is None and "variables" not in options:
@@ -295,7 +297,7 @@ class Sweep:
     """System weights against one case parameter.
 
     Attributes:
-        name: the sweep (a key of :data:`SWEEPS`).
+        name: the sweep (a key of [`SWEEPS`][optimize.SWEEPS]).
         label: the axis label.
         values: the swept values.
         weights: system -> optimized weight at each value (N; NaN where infeasible).
@@ -355,10 +357,11 @@ def sweep(
         case: the case.
         name: ``"ballistic-coefficient"`` (the vehicle's m / (C_D A), varied through
             ``vehicle.mass``) or ``"deployment-time"`` (``constraints.max_deployment_time``).
-        values: the values (default: :data:`SWEEPS` factors of the case's own value).
-        systems: as for :func:`trade_study`.
+        values: the values (default: [`SWEEPS`][optimize.SWEEPS] factors of the case's
+            own value).
+        systems: as for [`trade_study`][optimize.trade_study].
         callback: called with (index, trade study) after each value.
-        **options: passed to :func:`optimize_design`.
+        **options: passed to [`optimize_design`][optimize.optimize_design].
 
     Each value starts from the previous value's designs (a warm start); the compiled
     functions are reused, so a sweep costs only iterations.

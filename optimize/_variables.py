@@ -25,7 +25,7 @@ def design_variables(
     """The design variables of ``system``'s problem (default
     ``case.deployment.system``).
 
-    The system's own (:data:`SYSTEM_VARIABLES`), then the case's
+    The system's own ([`SYSTEM_VARIABLES`][optimize.SYSTEM_VARIABLES]), then the case's
     ``[[optimize.variables]]``. A case variable with the path of a system variable
     replaces its bounds; one in another system's table (e.g. ``rocket.thrust`` while
     designing the mortar) is left out.
