@@ -463,7 +463,7 @@ def set_path(case: dict, path: str, value: float) -> None:
 
 def reference_monte_carlo(case: dict, samples: dict, system: str | None = None):
     """Each drawn sample (``samples``: path -> values) through
-    :func:`reference_simulate`, and its failures by the rule the README states
+    :func:`reference_simulate`, and its failures by the rule docs/uncertainty.md states
     (written here again, not taken from deployjax): ``slack`` when the minimum T_V
     is below ``constraints.min_tension``, ``stall``, ``late`` (time limit, or full
     stretch after ``max_deployment_time``), ``any`` of those.

@@ -486,7 +486,7 @@ def test_failure_probability_sensitivity(default_dict):
         return reference_simulate(reference_case, "mortar")["min_tension"]
 
     v_star = brentq(reference_tension, 30.0, 60.0, xtol=1e-12, rtol=1e-12)
-    assert v_star == pytest.approx(38.9039, abs=1e-4)  # the README's figure
+    assert v_star == pytest.approx(38.9039, abs=1e-4)  # the figure in docs/design.md
     # What the estimator estimates, written independently: near v* the reference's
     # min T_V is linear in v (slope measured 118.8 and 119.3 N s/m either side), so
     # a draw v = v0 + sigma * eps has the smoothed indicator
