@@ -2,8 +2,8 @@
 objective and constraint margins, and their derivative along one direction in
 parameter space (forward mode, one tangent).
 
-:func:`optimize.minimum_design` (root finding on a margin, then the sensitivities by
-the implicit function theorem) and :func:`optimize.optimize_design` (the objective,
+`optimize.minimum_design` (root finding on a margin, then the sensitivities by
+the implicit function theorem) and `optimize.optimize_design` (the objective,
 the margins and their gradients in the optimizer's coordinates) both call it, for
 the case without its study settings: a process that asks both, or asks for several
 systems' designs of one case structure, compiles one program per structure, not one
@@ -56,7 +56,7 @@ class Evaluator:
 
     Attributes:
         case: the case compiled for: without its study settings, canonical.
-        paths: every parameter of :func:`deployjax.parameter_paths` of that case.
+        paths: every parameter of `deployjax.parameter_paths` of that case.
         values: their values in the case.
     """
 
@@ -68,18 +68,18 @@ class Evaluator:
         self._index = {p: i for i, p in enumerate(self.paths)}
 
     def index(self, path: str) -> int:
-        """The position of ``path`` in :attr:`paths`."""
+        """The position of ``path`` in `paths`."""
         return self._index[path]
 
     def with_values(self, design: dict[str, float]) -> np.ndarray:
-        """:attr:`values` with the parameters of ``design`` replaced."""
+        """`values` with the parameters of ``design`` replaced."""
         values = self.values.copy()
         for path, value in design.items():
             values[self._index[path]] = value
         return values
 
     def __call__(self, values: np.ndarray, direction: np.ndarray):
-        """(outputs of :data:`OUTPUTS`, their derivative along ``direction``,
+        """(outputs of `OUTPUTS`, their derivative along ``direction``,
         ``{"status", "min_tension", "deployment_time"}``) as host arrays."""
         out, tangent, nominal = jax.device_get(
             _evaluate(
@@ -92,7 +92,7 @@ class Evaluator:
         return np.asarray(out), np.asarray(tangent), nominal
 
     def along(self, values: np.ndarray, path: str, scale: float = 1.0):
-        """:meth:`__call__` along one parameter (times ``scale``)."""
+        """`__call__` along one parameter (times ``scale``)."""
         direction = np.zeros(len(self.paths))
         direction[self._index[path]] = scale
         return self(values, direction)
@@ -108,7 +108,7 @@ class Evaluator:
 
     def precompile(self) -> None:
         """Trace the program now and compile it in a background thread
-        (:meth:`deployjax.StoredFunction.precompile`), unless it is in the store."""
+        (`deployjax.StoredFunction.precompile`), unless it is in the store."""
         _evaluate.precompile(
             jnp.asarray(self.values), jnp.zeros(len(self.paths)), self.case, self.paths
         )
