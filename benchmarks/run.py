@@ -423,7 +423,7 @@ def section_scipy(ctx) -> dict:
     import classic
 
     import deployjax as dj
-    from deployjax._status import STATUS_NAMES
+    from deployjax import STATUS_NAMES
 
     case = dispersed_case()
     n_accuracy = 50 if ctx.quick else 200
@@ -586,7 +586,7 @@ def section_gradient(ctx) -> dict:
     import jax.numpy as jnp
 
     import deployjax as dj
-    from deployjax._simulate import canonical_case
+    from deployjax import canonical_case
 
     case = canonical_case(dj.default_case().without_study_settings())
     path, outputs, lagrangian = _gradient_problem(
@@ -802,8 +802,8 @@ def section_flops(ctx) -> dict:
     import jax.numpy as jnp
 
     import deployjax as dj
-    from deployjax._dynamics import segment_at, tension_and_rate, vector_field
-    from deployjax._simulate import canonical_case
+    from deployjax import canonical_case, segment_at
+    from deployjax.internal import tension_and_rate, vector_field
 
     case = dispersed_case()
     counts = _step_counts(case, 256 if ctx.quick else 1024, 1024)
@@ -942,7 +942,7 @@ def run_local_processes(processes: int, samples: int, repeats: int) -> dict:
     """Throughput of ``processes`` pinned processes on this machine, as
     ``deployjax montecarlo --processes`` runs them (deployjax._distributed); a
     single process is pinned to one core."""
-    from deployjax._distributed import local_environments
+    from deployjax.internal import local_environments
 
     argv = [sys.executable, str(Path(__file__).resolve()), "--worker", "processes"]
     argv += ["--worker-samples", str(samples), "--worker-repeats", str(repeats)]
@@ -976,7 +976,7 @@ def section_levers(ctx) -> dict:
     import jax.numpy as jnp
 
     import deployjax as dj
-    from deployjax._simulate import canonical_case
+    from deployjax import canonical_case
 
     case = dispersed_case()
     n = 2048 if ctx.quick else 8192

@@ -50,6 +50,8 @@ from ._dynamics import ground_test_forces as ground_test_forces
 from ._dynamics import segment_at as segment_at
 from ._dynamics import tension_profile as tension_profile
 from ._dynamics import unfurled_mass_to as unfurled_mass_to
+from ._failure import FAILURE_MODES as FAILURE_MODES
+from ._failure import SMOOTHING as SMOOTHING
 from ._groundtest import FitResult as FitResult
 from ._groundtest import FittedSection as FittedSection
 from ._groundtest import TwoPointRoot as TwoPointRoot
@@ -59,8 +61,6 @@ from ._groundtest import local_derivatives as local_derivatives
 from ._groundtest import resistance_from_motion as resistance_from_motion
 from ._groundtest import simulate_ground_test as simulate_ground_test
 from ._groundtest import two_point_solution as two_point_solution
-from ._montecarlo import FAILURE_MODES as FAILURE_MODES
-from ._montecarlo import SMOOTHING as SMOOTHING
 from ._montecarlo import DispersionWarning as DispersionWarning
 from ._montecarlo import MonteCarloResult as MonteCarloResult
 from ._montecarlo import draw_samples as draw_samples
@@ -91,9 +91,13 @@ from ._sensitivity import sensitivities as sensitivities
 from ._simulate import DeploymentResult as DeploymentResult
 from ._simulate import Samples as Samples
 from ._simulate import Series as Series
+from ._simulate import canonical_case as canonical_case
 from ._simulate import simulate as simulate
 from ._simulate import simulate_case as simulate_case
+from ._status import STATUS_NAMES as STATUS_NAMES
 from ._status import Status as Status
+from ._status import status_code as status_code
+from ._status import status_from_code as status_from_code
 from ._status import status_name as status_name
 from ._status import status_names as status_names
 from ._store import StoredFunction as StoredFunction
@@ -104,6 +108,8 @@ from ._systems import AbstractExtractionSystem as AbstractExtractionSystem
 from ._systems import Drogue as Drogue
 from ._systems import Mortar as Mortar
 from ._systems import Rocket as Rocket
+from ._types import FloatScalar as FloatScalar
+from ._types import FloatScalarLike as FloatScalarLike
 from ._vehicle import Flight as Flight
 from ._vehicle import Planet as Planet
 from ._vehicle import Vehicle as Vehicle

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._case import Case
-from ._dynamics import GroundTestDynamics
+from ._dynamics import GroundTestDynamics, ground_test_forces, segment_at
 from ._simulate import DeploymentResult, simulate, simulate_case
 from ._store import stored_jit
 from ._systems import Drogue, Rocket
@@ -92,34 +92,47 @@ def resistance_from_motion(case: Case, time, x, *, window: int = 25):
 
     ``F_re = F_T - m_e (xddot + g) - rho xdot^2 / 2 [(C_D A)_b + (C_D A)_r]``, with
     xdot and xddot from [`local_derivatives`][deployjax.local_derivatives] of the
-    measured x(t), m_e from the furled mass at x (eq. A5) and, for a rocket, its mass
-    and thrust at t.
+    measured x(t). Every other term is the engine's own, eq. (C1) inverted: at each
+    point [`ground_test_forces`][deployjax.ground_test_forces] gives m_e (eq. A5),
+    F_T, the drag and the model's F_re and xddot at the measured (x, xdot), and
+    ``F_re = F_re,model + m_e (xddot_model - xddot)`` (the two forms are equal
+    algebraically; this one cannot drift from the simulated test).
 
     Returns ``(rate, resistance)`` as NumPy arrays.
     """
     check_ground_test_case(case)
     time = np.asarray(time, dtype=float)
     smooth_x, rate, acceleration = local_derivatives(time, x, window=window)
+    resistance = _inverse_c1(
+        case,
+        jnp.asarray(time),
+        jnp.asarray(smooth_x),
+        jnp.asarray(rate),
+        jnp.asarray(acceleration),
+    )
+    return rate, np.asarray(resistance)
+
+
+@eqx.filter_jit
+def _inverse_c1(case: Case, time, x, rate, acceleration):
+    """Eq. (C2) at each point from the engine's eq. (C1) forces."""
     parachute = case.parachute
-    lengths = np.asarray(parachute.lengths)
-    masses = np.asarray(parachute.masses)
-    starts = np.cumsum(lengths) - lengths
-    fraction = np.clip((smooth_x[:, None] - starts) / lengths, 0.0, 1.0)
-    furled = float(np.sum(masses)) - fraction @ masses
+    total_length = jnp.sum(parachute.lengths)
+    ends = jnp.cumsum(parachute.lengths)
+    last = len(parachute.sections) - 1
     system = case.system
-    extractor = np.asarray(jax.vmap(system.extractor_mass)(jnp.asarray(time)))
-    exit_mass = furled + float(case.bag.mass) + extractor
-    if isinstance(system, Rocket):
-        thrust = np.where(time < float(system.burnout_time), float(system.thrust), 0.0)
-        extractor_drag_area = float(system.drag_area)
-    else:
-        thrust = np.zeros_like(time)
-        extractor_drag_area = 0.0
-    altitude = case.flight.altitude
-    density = float(case.atmosphere.density_at(altitude))
-    gravity = float(case.planet.gravity)
-    drag = 0.5 * density * rate**2 * (float(case.bag.drag_area) + extractor_drag_area)
-    return rate, thrust - exit_mass * (acceleration + gravity) - drag
+
+    def one(t, position, speed, measured):
+        position = jnp.clip(position, 0.0, total_length)  # the masses of eq. (A5)
+        section = jnp.minimum(jnp.searchsorted(ends, position, side="right"), last)
+        burning = t < system.burnout_time if isinstance(system, Rocket) else False
+        state = jnp.stack([position, speed, 0.0, case.flight.altitude])
+        forces = ground_test_forces(t, state, case, segment_at(case, section, burning))
+        return forces.resistance + forces.exit_mass * (
+            forces.deployment_acceleration - measured
+        )
+
+    return jax.vmap(one)(time, x, rate, acceleration)
 
 
 # --------------------------------------------------------------------------------------

@@ -23,23 +23,28 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._case import Case
+from ._failure import (
+    FAILURE_MODES,
+    SMOOTHING,
+    failure_rules,
+    late_shortfall,
+    slack_shortfall,
+    smoothed_failures,
+    stall_shortfall,
+)
 from ._paths import get_parameter, set_parameters
 from ._simulate import canonical_case, simulate_case
-from ._status import STATUS_NAMES, Status
+from ._status import STATUS_NAMES, Status, status_code
 from ._store import stored_jit
 
 __all__ = [
-    "FAILURE_MODES",
     "MonteCarloResult",
-    "SMOOTHING",
     "draw_samples",
     "failure_sensitivity",
     "monte_carlo",
     "wilson_interval",
 ]
 
-#: The failure modes a sample is counted under (a sample may fail in several).
-FAILURE_MODES: tuple[str, ...] = ("any", "slack", "stall", "late")
 _QUANTILES = {"p01": 0.01, "p05": 0.05, "p50": 0.50, "p95": 0.95, "p99": 0.99}
 
 
@@ -103,7 +108,7 @@ def _run_chunk(indices, key_data, case, dispersions, lows, highs):
         result = simulate_case(sample, save_series=False)
         return (
             values,
-            result.status._value,
+            status_code(result.status),
             result.deployment_time,
             result.min_tension,
             result.rate_at_end,
@@ -190,20 +195,11 @@ class MonteCarloResult:
         ``min_tension`` at some time of the run), ``stall``, ``late`` (time limit, or
         full stretch after ``max_deployment_time``) and ``any`` (one of those, or a
         solver failure)."""
-        stall = self.status == int(Status.stall._value)
-        time_limit = self.status == int(Status.time_limit._value)
-        solver = self.status == int(Status.solver_failure._value)
-        slack = self.min_tension < self.min_tension_required
-        late = time_limit | (
-            (self.status == int(Status.full_stretch._value))
-            & (self.deployment_time > self.max_deployment_time)
+        return failure_rules(
+            self.status,
+            slack_shortfall(self.min_tension, self.min_tension_required),
+            late_shortfall(self.deployment_time, self.max_deployment_time),
         )
-        return {
-            "any": slack | stall | late | solver,
-            "slack": slack,
-            "stall": stall,
-            "late": late,
-        }
 
     def outcomes(self) -> dict[str, int]:
         """Counts of samples by status."""
@@ -230,7 +226,7 @@ class MonteCarloResult:
         stall's included), ``deployment_time`` and ``rate_at_end`` over those that
         reached full stretch (a stalled or failed run has no deployment time); a
         non-finite value is never counted."""
-        full = self.status == int(Status.full_stretch._value)
+        full = self.status == int(status_code(Status.full_stretch))
         return {
             "min_tension": np.isfinite(self.min_tension),
             "deployment_time": full & np.isfinite(self.deployment_time),
@@ -484,28 +480,17 @@ def monte_carlo(
     )
 
 
-#: Default widths of the smoothed failure indicators: tension (N), missing length
-#: (m), lateness (s).
-SMOOTHING: dict[str, float] = {"slack": 20.0, "stall": 0.5, "late": 0.02}
-
-
 def _smooth_failure(result, case, smoothing):
-    """Smoothed indicators of slack lines (logistic in min T_V - ``min_tension``),
-    stall (1 - exp(-(missing length / width)^2)) and lateness (logistic in the
-    time past ``max_deployment_time``), and their union 1 - prod(1 - s), for one
-    sample; widths ``smoothing``."""
+    """The smoothed failure indicators (`deployjax._failure.smoothed_failures`) of
+    one sample, stacked in the order of `FAILURE_MODES`; widths ``smoothing``."""
     constraints = case.constraints
-    slack = jax.nn.sigmoid(
-        (constraints.min_tension - result.min_tension) / smoothing["slack"]
+    smoothed = smoothed_failures(
+        slack_shortfall(result.min_tension, constraints.min_tension),
+        stall_shortfall(result.deployed_length, case.parachute.total_length),
+        late_shortfall(result.deployment_time, constraints.max_deployment_time),
+        smoothing,
     )
-    # Stall: 1 - exp(-(missing length / width)^2), exactly 0 at full stretch.
-    short = jnp.maximum(case.parachute.total_length - result.deployed_length, 0.0)
-    stall = -jnp.expm1(-((short / smoothing["stall"]) ** 2))
-    late = jax.nn.sigmoid(
-        (result.deployment_time - constraints.max_deployment_time) / smoothing["late"]
-    )
-    union = 1.0 - (1.0 - slack) * (1.0 - stall) * (1.0 - late)
-    return jnp.stack([union, slack, stall, late])
+    return jnp.stack([smoothed[mode] for mode in FAILURE_MODES])
 
 
 def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing, modes):

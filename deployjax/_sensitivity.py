@@ -7,6 +7,7 @@ import numpy as np
 from ._case import Case
 from ._paths import get_parameter, parameter_paths, set_parameters
 from ._simulate import canonical_case, simulate_case
+from ._status import status_code
 from ._store import StoredFunction
 
 #: Parameters whose derivatives are not reported: requirements, solver settings, the
@@ -43,7 +44,7 @@ def _jacobian(case: Case, paths: tuple[str, ...]):
         designed = set_parameters(case, dict(zip(paths, values, strict=True)))
         result = simulate_case(designed, save_series=False, adjoint=FORWARD_MODE)
         out = jnp.stack([getattr(result, name) for name in DIFFERENTIABLE_OUTPUTS])
-        return out, (out, result.status._value)
+        return out, (out, status_code(result.status))
 
     values = jnp.stack([get_parameter(case, p) for p in paths])
     jacobian, (out, status) = jax.jacfwd(outputs, has_aux=True)(values)

@@ -27,7 +27,8 @@ from ._dynamics import (
     tension_curvature,
     vector_field,
 )
-from ._status import Status
+from ._hermite import hermite
+from ._status import Status, status_code, status_from_code
 from ._store import StoredFunction
 from ._systems import Rocket
 from ._types import Array, Float, FloatScalar, IntScalar
@@ -193,11 +194,7 @@ def _hermite_fill(t, values, slopes, points_per_step):
     h = np.diff(t)[:, None, None]
     v0, v1 = values[:-1, None, :], values[1:, None, :]
     d0, d1 = slopes[:-1, None, :] * h, slopes[1:, None, :] * h
-    h00 = 2 * s**3 - 3 * s**2 + 1
-    h10 = s**3 - 2 * s**2 + s
-    h01 = -2 * s**3 + 3 * s**2
-    h11 = s**3 - s**2
-    filled = h00 * v0 + h10 * d0 + h01 * v1 + h11 * d1
+    filled = hermite(s, v0, d0, v1, d1)
     times = t[:-1, None] + s[..., 0] * h[..., 0]
     return (
         np.concatenate([times.reshape(-1), t[-1:]]),
@@ -223,11 +220,7 @@ def _interpolate(query, times, values, slopes, valid):
     y1 = jnp.where(span[:, None], values[index + 1], 0.0)
     d0 = jnp.where(span[:, None], slopes[index], 0.0) * step[:, None]
     d1 = jnp.where(span[:, None], slopes[index + 1], 0.0) * step[:, None]
-    h00 = 2 * s**3 - 3 * s**2 + 1
-    h10 = s**3 - 2 * s**2 + s
-    h01 = -2 * s**3 + 3 * s**2
-    h11 = s**3 - s**2
-    interpolated = h00 * y0 + h10 * d0 + h01 * y1 + h11 * d1
+    interpolated = hermite(s, y0, d0, y1, d1)
     return span | last, jnp.where(last[:, None], y0, interpolated)
 
 
@@ -292,7 +285,7 @@ class _Carry(eqx.Module):
 
 
 def _status_value(item) -> IntScalar:
-    return jnp.asarray(item._value)
+    return jnp.asarray(status_code(item))
 
 
 def simulate_case(
@@ -506,10 +499,8 @@ def simulate_case(
         sampled=jnp.zeros((n_samples,), dtype=bool),
     )
     final, series = jax.lax.scan(run_segment, carry0, xs=None, length=n_segments)
-    status = Status.where(True, Status.full_stretch, Status.full_stretch)
-    status = eqx.tree_at(lambda s: s._value, status, final.status)
     return DeploymentResult(
-        status=status,
+        status=status_from_code(final.status),
         deployment_time=final.time,
         deployed_length=final.state[0],
         rate_at_end=final.state[1],

@@ -16,7 +16,24 @@ class Status(eqx.Enumeration):
     solver_failure = "the ODE solver failed (e.g. simulation.max_steps was too small)"
 
 
-#: Status names in index order: ``STATUS_NAMES[int(item._value)]``.
+# The only module that reads equinox's private fields of an enumeration item: the
+# rest of deployjax, optimize and the tests use these functions.
+
+
+def status_code(status):
+    """The integer code of a status value (an array of them for a batch): its index
+    in `STATUS_NAMES`. Traceable (inside jit and vmap)."""
+    return status._value
+
+
+def status_from_code(code) -> Status:
+    """The status value whose code is ``code`` (a traced integer array: the solver
+    loop carries statuses as codes, as diffrax carries ``RESULTS``)."""
+    status = Status.where(True, Status.full_stretch, Status.full_stretch)
+    return eqx.tree_at(lambda s: s._value, status, code)
+
+
+#: Status names in index order: ``STATUS_NAMES[int(status_code(status))]``.
 STATUS_NAMES: tuple[str, ...] = tuple(
     sorted(Status._name_to_item, key=lambda n: int(Status._name_to_item[n]._value))
 )
@@ -24,7 +41,7 @@ STATUS_NAMES: tuple[str, ...] = tuple(
 
 def status_name(status) -> str:
     """The name (``"full_stretch"``, ``"stall"``, ...) of a scalar status value."""
-    return STATUS_NAMES[int(status._value)]
+    return STATUS_NAMES[int(status_code(status))]
 
 
 def status_names(status) -> list[str]:
@@ -32,4 +49,4 @@ def status_names(status) -> list[str]:
     batch order (flattened)."""
     import numpy as np
 
-    return [STATUS_NAMES[int(i)] for i in np.asarray(status._value).reshape(-1)]
+    return [STATUS_NAMES[int(i)] for i in np.asarray(status_code(status)).reshape(-1)]

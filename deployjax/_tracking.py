@@ -20,6 +20,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from ._dynamics import tension_and_rate
+from ._hermite import hermite_coefficients
 from ._types import Array, Float, FloatScalar
 
 __all__ = [
@@ -51,10 +52,8 @@ def interval_minimum(
     d0 = jnp.where(pair, start_slope, 0.0) * step
     d1 = jnp.where(pair, end_slope, 0.0) * step
     interior = pair & (d0 < 0) & (d1 > 0)
-    # p(s) = a s^3 + b s^2 + c s + v0 on s in [0, 1].
-    a = 2.0 * (v0 - v1) + d0 + d1
-    b = 3.0 * (v1 - v0) - 2.0 * d0 - d1
-    c = d0
+    # p(s) = a s^3 + b s^2 + c s + v0 on s in [0, 1] (deployjax._hermite).
+    a, b, c = hermite_coefficients(v0, d0, v1, d1)
     disc = b**2 - 3.0 * a * c
     ok = interior & (disc > 0)
     root = jnp.sqrt(jnp.where(ok, disc, 1.0))

@@ -31,6 +31,12 @@ MARGIN_UNITS: dict[str, str] = {
 }
 
 
+def reaction_load_margin(case: Case) -> jax.Array:
+    """``constraints.max_reaction_load`` - the peak reaction load on the vehicle,
+    eq. (9) (N): the one margin that needs no simulation."""
+    return case.constraints.max_reaction_load - reaction_load(case)
+
+
 def margins_from_result(case: Case, result: DeploymentResult) -> dict[str, jax.Array]:
     """The margins of [`constraint_margins`][optimize.constraint_margins] from a
     simulation of ``case``."""
@@ -43,7 +49,7 @@ def margins_from_result(case: Case, result: DeploymentResult) -> dict[str, jax.A
             reached, result.rate_at_end, result.deployed_length - total_length
         ),
         "deployment_time": constraints.max_deployment_time - result.deployment_time,
-        "reaction_load": constraints.max_reaction_load - reaction_load(case),
+        "reaction_load": reaction_load_margin(case),
     }
 
 

@@ -18,8 +18,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from deployjax import Case, parameter_paths, set_parameters, simulate_case, stored_jit
-from deployjax._simulate import canonical_case
+from deployjax import (
+    Case,
+    canonical_case,
+    parameter_paths,
+    set_parameters,
+    simulate_case,
+    status_code,
+    stored_jit,
+)
 
 from ._constraints import CONSTRAINTS, margins_from_result
 from ._objective import objective
@@ -41,7 +48,7 @@ def _evaluate(values, direction, case: Case, paths: tuple[str, ...]):
         margins = margins_from_result(designed, result)
         out = jnp.stack([objective(designed), *(margins[c] for c in CONSTRAINTS)])
         nominal = {
-            "status": result.status._value,
+            "status": status_code(result.status),
             "min_tension": result.min_tension,
             "deployment_time": result.deployment_time,
         }

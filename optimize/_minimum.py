@@ -25,6 +25,7 @@ from deployjax import (
     physical_range,
 )
 
+from ._bracket import illinois
 from ._constraints import CONSTRAINTS
 from ._evaluator import OUTPUTS, Evaluator
 from ._variables import SYSTEM_VARIABLES, design_variables
@@ -182,35 +183,6 @@ def _search_bounds(
     return variable, (low, high), source
 
 
-def _root(
-    evaluate: _Margins, name: str, low: float, high: float, xtol: float
-) -> tuple[float, float]:
-    """The sign change of margin ``name`` in [low, high] (negative at ``low``), by
-    the Illinois variant of regula falsi: bracketing like bisection, superlinear like
-    the secant method. Returns the final bracket (``xtol`` wide at most): its
-    infeasible and its feasible end."""
-    f_low, f_high = evaluate(low)[name], evaluate(high)[name]
-    side = 0
-    for _ in range(200):
-        if high - low <= xtol:
-            break
-        middle = (low * f_high - high * f_low) / (f_high - f_low)
-        if not low < middle < high:
-            middle = 0.5 * (low + high)
-        f_middle = evaluate(middle)[name]
-        if f_middle < 0:
-            low, f_low = middle, f_middle
-            if side == -1:
-                f_high *= 0.5
-            side = -1
-        else:
-            high, f_high = middle, f_middle
-            if side == 1:
-                f_low *= 0.5
-            side = 1
-    return low, high
-
-
 def minimum_design(
     case: Case,
     *,
@@ -296,7 +268,14 @@ def minimum_design(
         # search goes on above it until every constraint holds at the answer.
         while any(evaluate(value)[c] < 0 for c in chosen):
             brackets = {
-                name: _root(evaluate, name, value, after, xtol * after)
+                name: illinois(
+                    lambda v, name=name: evaluate(v)[name],
+                    value,
+                    after,
+                    evaluate(value)[name],
+                    evaluate(after)[name],
+                    xtol=xtol * after,
+                )
                 for name in chosen
                 if evaluate(value)[name] < 0
             }

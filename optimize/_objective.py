@@ -3,8 +3,7 @@ carries the reaction load."""
 
 import jax
 
-from deployjax import Case, reaction_load, system_weight
-from deployjax._types import FloatScalar
+from deployjax import Case, FloatScalar, reaction_load, system_weight
 
 
 def weight_breakdown(case: Case) -> dict[str, jax.Array]:

@@ -57,6 +57,7 @@ from deployjax import (
     stored_jit,
 )
 
+from ._bracket import illinois
 from ._objective import objective, weight_breakdown
 from ._problem import DesignProblem
 from ._robust import (
@@ -567,22 +568,12 @@ def _bisect_to_feasible(
             for c, s in zip(problem.constraints, problem.scales, strict=True)
         )
 
-    low, high = 0.0, 1.0  # high: feasible end
-    f_low, f_high = worst(low), worst(high)
+    f_low, f_high = worst(0.0), worst(1.0)  # 1: the feasible end
     if f_low >= 0 or f_high < 0:
         return z if f_low >= 0 else feasible
-    side = 0
-    for _ in range(40):
-        t = (low * f_high - high * f_low) / (f_high - f_low)
-        value = worst(t)
-        if value >= 0:
-            high, f_high = t, value
-            f_low, side = (0.5 * f_low if side == 1 else f_low), 1
-        else:
-            low, f_low = t, value
-            f_high, side = (0.5 * f_high if side == -1 else f_high), -1
-        if f_high <= 1e-6 or high - low < 1e-9:
-            break
+    _, high = illinois(
+        worst, 0.0, 1.0, f_low, f_high, xtol=1e-9, ftol=1e-6, iterations=40
+    )
     return z + high * (feasible - z)
 
 

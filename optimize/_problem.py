@@ -9,12 +9,13 @@ import numpy as np
 
 from deployjax import (
     STANDARD_GRAVITY,
+    STATUS_NAMES,
     Case,
     DesignVariable,
+    canonical_case,
     set_parameters,
+    status_code,
 )
-from deployjax._simulate import canonical_case
-from deployjax._status import STATUS_NAMES
 
 from ._constraints import CONSTRAINTS
 from ._evaluator import Evaluator
@@ -45,7 +46,11 @@ def nominal_summary(status, min_tension, deployment_time) -> dict:
     """A run's status (a code, or a `deployjax.Status`), min T_V (N) and
     deployment time (s) as host values: what `DesignProblem.nominal`
     returns."""
-    code = getattr(status, "_value", status)
+    code = (
+        status
+        if isinstance(status, int | np.integer | np.ndarray)
+        else status_code(status)
+    )
     return {
         "status": STATUS_NAMES[int(code)],
         "min_tension": float(min_tension),

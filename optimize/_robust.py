@@ -14,16 +14,16 @@ from deployjax import (
     SMOOTHING,
     Case,
     DesignVariable,
+    canonical_case,
     failure_sensitivity,
     monte_carlo,
-    reaction_load,
     set_parameters,
     simulate,
     status_name,
     stored_jit,
 )
-from deployjax._simulate import canonical_case
 
+from ._constraints import reaction_load_margin
 from ._objective import objective
 from ._problem import DesignProblem, _design_values, nominal_summary
 
@@ -152,7 +152,7 @@ def _closed_form(z, case, lows, highs, paths, log):
     def outputs(z):
         values = _design_values(z, lows, highs, log)
         designed = set_parameters(case, {p: values[i] for i, p in enumerate(paths)})
-        margin = designed.constraints.max_reaction_load - reaction_load(designed)
+        margin = reaction_load_margin(designed)
         return jnp.stack([objective(designed), margin]), values
 
     out, _ = outputs(z)
@@ -240,9 +240,7 @@ class RobustProblem(DesignProblem):
         case = self.designed_case(z)
         return {
             "failure_probability": math.log(self.target / max(probability, _TINY)),
-            "reaction_load": float(
-                case.constraints.max_reaction_load - reaction_load(case)
-            ),
+            "reaction_load": float(reaction_load_margin(case)),
         }
 
     def verify_by_monte_carlo(self, z, round_: int = 0) -> dict:

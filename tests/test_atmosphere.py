@@ -12,7 +12,7 @@ import pytest
 from scipy.integrate import quad
 
 from deployjax import ConstantAtmosphere, MarsAtmosphere, US1976Atmosphere
-from deployjax._atmosphere import ATMOSPHERES
+from deployjax.internal import ATMOSPHERES
 
 R0 = 6356766.0  # m, the Standard's r0
 

@@ -12,20 +12,20 @@ import pytest
 
 import deployjax  # noqa: F401  (enables float64)
 import deployjax as dj
-from deployjax._atmosphere import (
-    ATMOSPHERES,
-    ConstantAtmosphere,
-    MarsAtmosphere,
-    US1976Atmosphere,
-)
-from deployjax._case import Case, Constraints, Simulation
-from deployjax._casefile import (
-    ATMOSPHERE_MODELS,
-    DEFAULT_CASE_FILE,
-    SECTION_KEYS,
-    TABLES,
-    TOP_LEVEL_KEYS,
+from deployjax import (
+    STANDARD_GRAVITY,
+    SYSTEMS,
+    Case,
     CaseError,
+    ConstantAtmosphere,
+    Constraints,
+    Drogue,
+    MarsAtmosphere,
+    Mortar,
+    Rocket,
+    Section,
+    Simulation,
+    US1976Atmosphere,
     case_from_dict,
     case_to_dict,
     default_case,
@@ -35,9 +35,14 @@ from deployjax._casefile import (
     loads_case,
     save_case,
 )
-from deployjax._constants import STANDARD_GRAVITY
-from deployjax._parachute import Section
-from deployjax._systems import SYSTEMS, Drogue, Mortar, Rocket
+from deployjax.internal import (
+    ATMOSPHERE_MODELS,
+    ATMOSPHERES,
+    DEFAULT_CASE_FILE,
+    SECTION_KEYS,
+    TABLES,
+    TOP_LEVEL_KEYS,
+)
 
 DEFAULT_TEXT = default_case_text()
 

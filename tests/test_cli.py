@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from deployjax import default_case, set_parameter, simulate
-from deployjax._cli import main
+from deployjax.internal import main
 
 SIMULATE_KEYS = {
     "status",
@@ -304,7 +304,7 @@ def test_ctrl_c_exits_130_with_one_line_and_no_partial_output(tmp_path):
 def test_an_interrupted_write_leaves_no_partial_file(tmp_path):
     # Outputs are written under a temporary name and moved into place when
     # complete: a write interrupted half-way (Ctrl-C, or a failure) leaves nothing.
-    from deployjax._cli import _write_outputs
+    from deployjax.internal import write_outputs as _write_outputs
 
     class Interrupted(BaseException):  # as KeyboardInterrupt, not an Exception
         pass
@@ -417,7 +417,7 @@ def _value_options():
     without editing this test)."""
     import argparse
 
-    from deployjax._cli import _parser
+    from deployjax.internal import cli_parser as _parser
 
     parser = _parser()
     commands = next(

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from deployjax import (
+    canonical_case,
     case_from_dict,
     case_to_dict,
     default_case,
@@ -17,9 +18,10 @@ from deployjax import (
     parameter_paths,
     set_parameter,
     simulate,
+    simulate_case,
+    status_code,
 )
-from deployjax._sensitivity import DIFFERENTIABLE_OUTPUTS, result_jacobian
-from deployjax._simulate import canonical_case, simulate_case
+from deployjax.internal import DIFFERENTIABLE_OUTPUTS, result_jacobian
 
 OUTPUTS = DIFFERENTIABLE_OUTPUTS
 
@@ -136,7 +138,7 @@ def test_gradients_finite_under_vmap_with_stall_and_time_limit(cases):
     values = eqx.filter_jit(jax.vmap(lambda c: simulate_case(c, save_series=False)))(
         batch
     )
-    assert set(np.asarray(values.status._value).tolist()) == {0, 1, 2}
+    assert set(np.asarray(status_code(values.status)).tolist()) == {0, 1, 2}
     for leaf in jax.tree.leaves(grad):
         assert np.all(np.isfinite(np.asarray(leaf)))
     # Each element's gradient equals the unbatched derivative.

@@ -13,7 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import deployjax as dj
-from deployjax._measurements import MeasurementError, read_measurements
+from deployjax.internal import MeasurementError, read_measurements
 
 GROUND_CASE = Path(dj.__file__).parent / "cases" / "ground_test.toml"
 G0 = 9.80665
@@ -138,18 +138,33 @@ def _resistance(section, rate, pressure=101325.0, area=0.2):
     return section["friction"] + pressure * area * kr / (1 + kr)
 
 
-def test_eq_c2_recovers_the_resistance():
+@pytest.mark.parametrize("system", ["mortar", "rocket"])
+def test_eq_c2_recovers_the_resistance(system):
     d = _ground_dict()
     # Tight tolerance: the synthetic record is interpolated between solver steps, and
     # eq. (C2) differentiates it twice.
     d["simulation"].update(rtol=1e-11, atol=1e-11, max_steps=4096)
-    case = dj.case_from_dict(d)
+    # The rocket burns out during the record (0.1 s): thrust and mass jump there.
+    d["rocket"] = {
+        "total_impulse": 150.0,
+        "thrust": 1500.0,
+        "specific_impulse": 200.0,
+        "mass_fraction": 0.5,
+        "drag_area": 0.01,
+        "wake_factor": 0.5,
+        "initial_rate": 0.0,
+    }
+    case = dj.case_from_dict(d, system=system)
     times, x, _ = _synthetic(case, rate=2000.0)
+    if system == "rocket":
+        assert times[-1] > 0.2
     rate, resistance = dj.resistance_from_motion(case, times, x, window=15)
+    # Away from the burnout, where the differentiated record has a kink.
+    steady = np.abs(times - 0.1) > 15 / 2000.0
     for k, section in enumerate(d["parachute"]["sections"]):
         end = sum(s["length"] for s in d["parachute"]["sections"][: k + 1])
         start = end - section["length"]
-        inside = (x > start + 1.0) & (x < end - 1.0)  # away from the jumps
+        inside = (x > start + 1.0) & (x < end - 1.0) & steady  # away from the jumps
         expected = _resistance(section, rate[inside])
         np.testing.assert_allclose(resistance[inside], expected, rtol=2e-3)
 

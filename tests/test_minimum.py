@@ -238,7 +238,7 @@ def test_bounds_and_where_they_come_from(default_dict):
 
 
 def test_cli_minimum_json(capsys):
-    from deployjax._cli import main
+    from deployjax.internal import main
 
     assert main(["minimum", "--system", "drogue", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -249,7 +249,7 @@ def test_cli_minimum_json(capsys):
 
 
 def test_cli_minimum_text_and_bad_variable(capsys):
-    from deployjax._cli import main
+    from deployjax.internal import main
 
     assert main(["minimum"]) == 0
     text = capsys.readouterr().out

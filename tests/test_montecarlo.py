@@ -21,7 +21,7 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 import deployjax as dj
-from deployjax._cli import main
+from deployjax.internal import main
 
 DISPERSED = Path(dj.__file__).parent / "cases" / "dispersed.toml"
 N, CHUNK = 40, 16
@@ -53,7 +53,7 @@ def test_samples_equal_single_simulations(dispersed, run16):
         values = {p: float(v[k]) for p, v in drawn.items()}
         np.testing.assert_array_equal(list(values.values()), run16.values[i])
         result = dj.simulate(dj.set_parameters(dispersed, values), save_series=False)
-        assert int(result.status._value) == run16.status[i]
+        assert int(dj.status_code(result.status)) == run16.status[i]
         assert float(result.deployment_time) == pytest.approx(
             run16.deployment_time[i], rel=1e-10
         )
@@ -440,7 +440,7 @@ def test_bad_distributed_environment_exits_2(environment, message):
 def test_a_failing_process_of_a_local_job_is_reported(tmp_path, capfd):
     # One process of a --processes job fails: its status is the job's, and its
     # stderr is shown (process 0's goes straight through).
-    from deployjax._distributed import run_local_processes
+    from deployjax.internal import run_local_processes
 
     missing = str(tmp_path / "missing.toml")
     assert run_local_processes(["simulate", missing], 2) == 2

@@ -11,7 +11,7 @@ import pytest
 from reference import reference_simulate
 
 import deployjax as dj
-from deployjax._cli import main
+from deployjax.internal import main
 from optimize import (
     CONSTRAINTS,
     design_variables,
@@ -22,7 +22,7 @@ from optimize import (
     trade_study,
     weight_breakdown,
 )
-from optimize._problem import DesignProblem
+from optimize.internal import DesignProblem
 
 SYSTEMS = ("mortar", "drogue", "rocket")
 
@@ -177,7 +177,7 @@ def test_infeasible_within_bounds(strong_dict):
 def test_objective_gradient_matches_finite_differences(default_dict, system):
     import jax
 
-    from deployjax._simulate import canonical_case
+    from deployjax import canonical_case
 
     case = canonical_case(dj.case_from_dict(default_dict).with_system(system))
     gradient = dj.gradient_by_path(jax.grad(objective)(case), case)
@@ -367,7 +367,8 @@ def test_cli_bad_input_exits_2(capsys, tmp_path):
 def test_normalised_coordinates_round_trip():
     # Log scale between positive bounds, linear otherwise (a bound <= 0); the host
     # (NumPy) and compiled (jax.numpy) maps agree, and the ends are the bounds.
-    from optimize._problem import _design_coordinates, _design_values
+    from optimize.internal import design_coordinates as _design_coordinates
+    from optimize.internal import design_values as _design_values
 
     lows, highs = np.array([1.0, -5.0, 0.01]), np.array([200.0, 5.0, 100.0])
     log = (True, False, True)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from deployjax import default_case_text
-from deployjax._outputs import OutputError, check_outputs, plot_formats
+from deployjax.internal import OutputError, check_outputs, plot_formats
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,14 +9,12 @@ import numpy as np
 import pytest
 
 import deployjax  # noqa: F401  (enables float64)
-from deployjax._casefile import (
+from deployjax import (
     CaseError,
+    ParameterPathError,
     case_from_dict,
     default_case,
     default_case_text,
-)
-from deployjax._paths import (
-    ParameterPathError,
     get_parameter,
     gradient_by_path,
     parameter_paths,

@@ -15,9 +15,8 @@ import pytest
 from scipy.optimize import fsolve
 
 import deployjax  # noqa: F401  (enables float64)
-from deployjax._cli import main
-from deployjax._constants import STANDARD_GRAVITY as G0
-from deployjax._relations import (
+from deployjax import STANDARD_GRAVITY as G0
+from deployjax import (
     EjectionBalance,
     drogue_weight,
     flight_ejection_balance,
@@ -26,6 +25,7 @@ from deployjax._relations import (
     mortar_reaction_load,
     rocket_weight,
 )
+from deployjax.internal import main
 
 #: A ground-tested mortar flown at altitude, with round masses: a 10 kg pack on a
 #: 100 kg vehicle (weights at g0), (Delta v)_G = 30 m/s at sea level, flown at 325 Pa.

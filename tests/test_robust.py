@@ -13,7 +13,7 @@ import pytest
 from scipy.optimize import brentq
 
 import deployjax as dj
-from deployjax._cli import main
+from deployjax.internal import main
 from optimize import (
     ROBUST_CONSTRAINTS,
     ChanceConstraint,
@@ -167,7 +167,7 @@ def test_a_design_the_verification_does_not_confirm_is_reported_infeasible(
     # Forced: every verification puts the failure probability above P (as when the
     # surrogate's draws are unrepresentative). The target is lowered three times,
     # then the design is reported infeasible, with the verification's figures.
-    from optimize._robust import RobustProblem
+    from optimize.internal import RobustProblem
 
     calls = []
 

@@ -11,12 +11,20 @@ import pytest
 from reference import reference_simulate
 
 import deployjax
-from deployjax._casefile import case_from_dict
-from deployjax._dynamics import segment_at, tension_profile, unfurled_mass_to
-from deployjax._paths import get_parameter, set_parameter
-from deployjax._sensitivity import result_jacobian
-from deployjax._simulate import canonical_case, simulate, simulate_case
-from deployjax._status import Status, status_name
+from deployjax import (
+    Status,
+    canonical_case,
+    case_from_dict,
+    get_parameter,
+    segment_at,
+    set_parameter,
+    simulate,
+    simulate_case,
+    status_name,
+    tension_profile,
+    unfurled_mass_to,
+)
+from deployjax.internal import result_jacobian
 
 SYSTEMS = ("mortar", "drogue", "rocket")
 
@@ -257,7 +265,9 @@ def test_vmap_equals_loop(default_dict):
     for i in range(len(velocities)):
         single = simulate(build(velocities[i], frictions[i]), save_series=False)
         statuses.add(status_name(single.status))
-        assert int(batched.status._value[i]) == int(single.status._value)
+        assert int(deployjax.status_code(batched.status)[i]) == int(
+            deployjax.status_code(single.status)
+        )
         for name in (
             "deployment_time",
             "deployed_length",
@@ -293,7 +303,7 @@ def test_solver_failure_is_a_status(default_dict):
 
 
 def test_changing_a_value_does_not_recompile(default_dict):
-    from deployjax._simulate import _simulate_jit
+    from deployjax.internal import simulate_jit as _simulate_jit
 
     case = case_from_dict(default_dict)
     simulate(case)

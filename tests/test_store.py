@@ -13,8 +13,10 @@ import jax.numpy as jnp
 import numpy as np
 
 import deployjax as dj
-from deployjax._sensitivity import _stored_jacobian, reported_paths
-from deployjax._simulate import _simulate_jit, canonical_case
+from deployjax import canonical_case
+from deployjax.internal import reported_paths
+from deployjax.internal import simulate_jit as _simulate_jit
+from deployjax.internal import stored_jacobian as _stored_jacobian
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -10,30 +10,32 @@ import numpy as np
 import pytest
 
 import deployjax  # noqa: F401  (enables float64)
-from deployjax._casefile import (
+from deployjax import STANDARD_GRAVITY as G0
+from deployjax import (
     CaseError,
+    MortarWeightModel,
     case_from_dict,
     case_to_dict,
     default_case,
     default_case_text,
     dumps_case,
+    gradient_by_path,
     loads_case,
-)
-from deployjax._constants import STANDARD_GRAVITY as G0
-from deployjax._paths import gradient_by_path, parameter_paths, set_parameter
-from deployjax._systems import DEFAULT_DROGUE_STROKE
-from deployjax._weights import (
-    CALIBRATED_EJECTION_VELOCITY,
-    CALIBRATED_PACK_WEIGHT,
-    MORTAR_WEIGHT_TABLE,
-    MortarWeightModel,
-    dynamic_pressure_at_start,
-    main_pack_weight,
     mortar_weight,
     mortar_weight_extrapolating,
+    parameter_paths,
     reaction_load,
+    set_parameter,
     system_weight,
     system_weight_extrapolating,
+)
+from deployjax.internal import (
+    CALIBRATED_EJECTION_VELOCITY,
+    CALIBRATED_PACK_WEIGHT,
+    DEFAULT_DROGUE_STROKE,
+    MORTAR_WEIGHT_TABLE,
+    dynamic_pressure_at_start,
+    main_pack_weight,
 )
 
 #: The report's table: parachute weight (N), ejection velocity (m/s), mortar weight (N).

@@ -1,0 +1,34 @@
+"""Internals that `optimize`, the tests, the notebooks and the benchmarks use (as
+``equinox.internal``): documented here, with no promise of stability. Everything
+else a user needs is in `deployjax` itself."""
+
+from ._atmosphere import ATMOSPHERES as ATMOSPHERES
+from ._casefile import ATMOSPHERE_MODELS as ATMOSPHERE_MODELS
+from ._casefile import DEFAULT_CASE_FILE as DEFAULT_CASE_FILE
+from ._casefile import SECTION_KEYS as SECTION_KEYS
+from ._casefile import TABLES as TABLES
+from ._casefile import TOP_LEVEL_KEYS as TOP_LEVEL_KEYS
+from ._cli import main as main
+from ._distributed import local_environments as local_environments
+from ._distributed import run_local_processes as run_local_processes
+from ._dynamics import segment_at as segment_at
+from ._dynamics import tension_and_rate as tension_and_rate
+from ._dynamics import unfurled_mass_to as unfurled_mass_to
+from ._dynamics import vector_field as vector_field
+from ._measurements import MeasurementError as MeasurementError
+from ._measurements import read_measurements as read_measurements
+from ._outputs import OutputError as OutputError
+from ._outputs import check_outputs as check_outputs
+from ._outputs import plot_formats as plot_formats
+from ._sensitivity import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
+from ._sensitivity import reported_paths as reported_paths
+from ._sensitivity import result_jacobian as result_jacobian
+from ._systems import DEFAULT_DROGUE_STROKE as DEFAULT_DROGUE_STROKE
+from ._types import BoolScalar as BoolScalar
+from ._types import IntScalar as IntScalar
+from ._types import State as State
+from ._weights import CALIBRATED_EJECTION_VELOCITY as CALIBRATED_EJECTION_VELOCITY
+from ._weights import CALIBRATED_PACK_WEIGHT as CALIBRATED_PACK_WEIGHT
+from ._weights import MORTAR_WEIGHT_TABLE as MORTAR_WEIGHT_TABLE
+from ._weights import dynamic_pressure_at_start as dynamic_pressure_at_start
+from ._weights import main_pack_weight as main_pack_weight
