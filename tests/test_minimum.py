@@ -313,38 +313,28 @@ def test_reaction_load_sensitivities_match_re_solved_minima(default_dict):
     assert design.binding == "reaction_load" and design.feasible
 
 
-def test_full_stretch_sensitivities_at_a_stall_match_re_solved_minima(default_dict):
-    # With time to spare (a 200 s run, 150 s allowed), the smallest drogue is the
-    # one that just does not stall: the full_stretch branch. The margin jumps there
-    # (a run that just stalls stops metres short, where its rate touched zero); the
-    # sensitivities come from the short side. Measured agreement 2e-8.
-    default_dict["simulation"]["time_limit"] = 200.0
-    default_dict["constraints"]["max_deployment_time"] = 150.0
-    default_dict["constraints"]["min_tension"] = -1.0e6
-    case = dj.case_from_dict(default_dict, system="drogue")
-    design = _check_ift(
-        case,
-        "drogue.drag_area",
-        ("vehicle.mass", "bag.wake_factor", "drogue.mass"),
-    )
-    assert design.binding == "full_stretch" and design.feasible
-    assert (
-        dj.simulate(
-            dj.set_parameter(case, "drogue.drag_area", 0.999 * design.value)
-        ).status
-        == dj.Status.stall
-    )
-
-
-def test_full_stretch_sensitivities_at_the_time_limit_match_re_solved_minima(
-    default_dict,
+@pytest.mark.parametrize(
+    ("time_limit", "allowed", "shortfall", "short_of_it"),
+    [
+        # With time to spare (a 200 s run, 150 s allowed), the smallest drogue is
+        # the one that just does not stall. The margin jumps there (a run that just
+        # stalls stops metres short, where its rate touched zero); the sensitivities
+        # come from the short side. Measured agreement 2e-8.
+        (200.0, 150.0, 1e-3, "stall"),
+        # The smallest drogue that reaches full stretch within the run's 20 s (25 s
+        # allowed, so the time limit decides). Here the rate at full stretch jumps
+        # from zero to 8 m/s at the root; the reached side's derivatives were 1 %
+        # off the re-solved minima (the test once allowed 2e-2 for it), the short
+        # side's agree to 1.1e-7 (measured).
+        (20.0, 25.0, 1e-6, "time_limit"),
+    ],
+    ids=["stall", "time_limit"],
+)
+def test_full_stretch_sensitivities_match_re_solved_minima(
+    default_dict, time_limit, allowed, shortfall, short_of_it
 ):
-    # The smallest drogue that reaches full stretch within the run's 20 s (25 s
-    # allowed, so the time limit decides): the full_stretch root. Here the rate at
-    # full stretch jumps from zero to 8 m/s at the root; the reached side's
-    # derivatives were 1 % off the re-solved minima (the test once allowed 2e-2 for
-    # it), the short side's agree to 1.1e-7 (measured).
-    default_dict["constraints"]["max_deployment_time"] = 25.0
+    default_dict["simulation"]["time_limit"] = time_limit
+    default_dict["constraints"]["max_deployment_time"] = allowed
     default_dict["constraints"]["min_tension"] = -1.0e6
     case = dj.case_from_dict(default_dict, system="drogue")
     design = _check_ift(
@@ -353,9 +343,5 @@ def test_full_stretch_sensitivities_at_the_time_limit_match_re_solved_minima(
         ("vehicle.mass", "bag.wake_factor", "drogue.mass"),
     )
     assert design.binding == "full_stretch" and design.feasible
-    assert (
-        dj.simulate(
-            dj.set_parameter(case, "drogue.drag_area", (1 - 1e-6) * design.value)
-        ).status
-        == dj.Status.time_limit
-    )
+    below = dj.set_parameter(case, "drogue.drag_area", (1 - shortfall) * design.value)
+    assert dj.status_name(dj.simulate(below).status) == short_of_it

@@ -62,24 +62,28 @@ def _stall(d):
 
 
 def _assert_matches_reference(d, system=None):
+    # Tolerances about 10x the worst error measured over the ten cases that use
+    # this check (default tolerance of the case): deployment time 9.4e-9, deployed
+    # length 8.9e-9 (a stall), rate at end 5.4e-8 (|rate| 7e-16 at a stall),
+    # vehicle speed 6.9e-10, min T_V 1.4e-7 of max(|T_V|, 1 N).
     ref = reference_simulate(d, system)
     result = simulate(case_from_dict(d, system=system))
     assert status_name(result.status) == ref["status"]
     np.testing.assert_allclose(
-        result.deployment_time, ref["deployment_time"], rtol=1e-6
+        result.deployment_time, ref["deployment_time"], rtol=1e-7
     )
     np.testing.assert_allclose(
-        result.deployed_length, ref["deployed_length"], rtol=1e-6
+        result.deployed_length, ref["deployed_length"], rtol=1e-7
     )
     if ref["status"] == "stall":
-        assert abs(float(result.rate_at_end)) < 1e-6
+        assert abs(float(result.rate_at_end)) < 1e-9
     else:
-        np.testing.assert_allclose(result.rate_at_end, ref["rate_at_end"], rtol=1e-5)
+        np.testing.assert_allclose(result.rate_at_end, ref["rate_at_end"], rtol=5e-7)
     np.testing.assert_allclose(
-        result.vehicle_velocity_at_end, ref["vehicle_velocity_at_end"], rtol=1e-7
+        result.vehicle_velocity_at_end, ref["vehicle_velocity_at_end"], rtol=1e-8
     )
     scale = max(abs(ref["min_tension"]), 1.0)
-    assert abs(float(result.min_tension) - ref["min_tension"]) < 1e-5 * scale
+    assert abs(float(result.min_tension) - ref["min_tension"]) < 1e-6 * scale
     return result, ref
 
 
