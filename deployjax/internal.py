@@ -8,6 +8,8 @@ from ._casefile import DEFAULT_CASE_FILE as DEFAULT_CASE_FILE
 from ._casefile import SECTION_KEYS as SECTION_KEYS
 from ._casefile import TABLES as TABLES
 from ._casefile import TOP_LEVEL_KEYS as TOP_LEVEL_KEYS
+from ._cli import _parser as cli_parser
+from ._cli import _write_outputs as write_outputs
 from ._cli import main as main
 from ._distributed import local_environments as local_environments
 from ._distributed import run_local_processes as run_local_processes
@@ -21,8 +23,10 @@ from ._outputs import OutputError as OutputError
 from ._outputs import check_outputs as check_outputs
 from ._outputs import plot_formats as plot_formats
 from ._sensitivity import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
+from ._sensitivity import _stored_jacobian as stored_jacobian
 from ._sensitivity import reported_paths as reported_paths
 from ._sensitivity import result_jacobian as result_jacobian
+from ._simulate import _simulate_jit as simulate_jit
 from ._systems import DEFAULT_DROGUE_STROKE as DEFAULT_DROGUE_STROKE
 from ._types import BoolScalar as BoolScalar
 from ._types import IntScalar as IntScalar
@@ -32,3 +36,11 @@ from ._weights import CALIBRATED_PACK_WEIGHT as CALIBRATED_PACK_WEIGHT
 from ._weights import MORTAR_WEIGHT_TABLE as MORTAR_WEIGHT_TABLE
 from ._weights import dynamic_pressure_at_start as dynamic_pressure_at_start
 from ._weights import main_pack_weight as main_pack_weight
+
+# The renamed private names are re-exported through __all__ (ruff keeps them).
+__all__ = [
+    "cli_parser",
+    "simulate_jit",
+    "stored_jacobian",
+    "write_outputs",
+]
