@@ -14,7 +14,6 @@ from deployjax import (
     DesignVariable,
     canonical_case,
     set_parameters,
-    status_code,
 )
 
 from ._constraints import CONSTRAINTS
@@ -43,16 +42,10 @@ def _design_coordinates(values, lows, highs, log):
 
 
 def nominal_summary(status, min_tension, deployment_time) -> dict:
-    """A run's status (a code, or a `deployjax.Status`), min T_V (N) and
-    deployment time (s) as host values: what `DesignProblem.nominal`
-    returns."""
-    code = (
-        status
-        if isinstance(status, int | np.integer | np.ndarray)
-        else status_code(status)
-    )
+    """A run's status code (`deployjax.status_code`), min T_V (N) and deployment
+    time (s) as host values: what `DesignProblem.nominal` returns."""
     return {
-        "status": STATUS_NAMES[int(code)],
+        "status": STATUS_NAMES[int(status)],
         "min_tension": float(min_tension),
         "deployment_time": float(deployment_time),
     }

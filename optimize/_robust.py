@@ -19,6 +19,7 @@ from deployjax import (
     monte_carlo,
     set_parameters,
     simulate,
+    status_code,
     status_name,
     stored_jit,
 )
@@ -232,7 +233,7 @@ class RobustProblem(DesignProblem):
         """The nominal run at z, by the plain jitted simulation."""
         result = simulate(self.designed_case(z), save_series=False)
         return nominal_summary(
-            result.status, result.min_tension, result.deployment_time
+            status_code(result.status), result.min_tension, result.deployment_time
         )
 
     def verify(self, z) -> dict[str, float]:
