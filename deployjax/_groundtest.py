@@ -341,7 +341,11 @@ def _model(case, indices, data: _Data, physical):
 
 
 def _residuals(case, indices, data: _Data, physical, weights):
-    model_x, model_rate = _model(case, indices, data, physical)
+    return _weighted(data, weights, *_model(case, indices, data, physical))
+
+
+def _weighted(data: _Data, weights, model_x, model_rate):
+    """Model minus data, positions then (with rates) rates, each times its weight."""
     position = (model_x - data.x) * weights[0]
     if data.rate is None:
         return position
@@ -363,9 +367,20 @@ def _solve(case, indices, data, start, weights, solver, max_steps):
     return solution.value, solution.result, solution.stats["num_steps"]
 
 
-@stored_jit(name="deployjax.fit_jacobian")
-def _jacobian(case, indices, data, physical, weights):
-    return jax.jacfwd(lambda p: _residuals(case, indices, data, p, weights))(physical)
+@stored_jit(name="deployjax.fit_model")
+def _evaluate(case, indices, data, physical, weights):
+    """At ``physical`` (F_fr then K of the covered sections): the weighted residuals,
+    their Jacobian (forward mode), and the model's x(t) and rate at the data's
+    times, in one compiled program (called outside one, the simulation's loop
+    would be compiled again at every call)."""
+
+    def residuals(p):
+        model = _model(case, indices, data, p)
+        r = _weighted(data, weights, *model)
+        return r, (r, model)  # (differentiated, auxiliary)
+
+    jacobian, (r, (model_x, model_rate)) = jax.jacfwd(residuals, has_aux=True)(physical)
+    return r, jacobian, model_x, model_rate
 
 
 def fit_resistance(
@@ -419,7 +434,9 @@ def fit_resistance(
         case, indices, data, start, weights, solver, max_steps
     )
     if rate is not None:
-        model_x, model_rate = _model(case, indices, data, jnp.exp(log_params))
+        _, _, model_x, model_rate = _evaluate(
+            case, indices, data, jnp.exp(log_params), weights
+        )
         position_rms = float(jnp.sqrt(jnp.mean((model_x - data.x) ** 2)))
         rate_rms = float(jnp.sqrt(jnp.mean((model_rate - data.rate) ** 2)))
         weights = jnp.asarray(
@@ -431,8 +448,10 @@ def fit_resistance(
         steps = steps + more
 
     physical: jax.Array | np.ndarray = jnp.exp(log_params)
-    r = np.asarray(_residuals(case, indices, data, physical, weights))
-    jac = np.asarray(_jacobian(case, indices, data, physical, weights))
+    residuals, jacobian, model_x, model_rate = _evaluate(
+        case, indices, data, physical, weights
+    )
+    r, jac = np.asarray(residuals), np.asarray(jacobian)
     dof = max(len(r) - 2 * n, 1)
     variance = float(r @ r) / dof
     # Scale the columns first: F_fr (~10 N) and K (~1e-4 s/m) differ by orders of
@@ -442,9 +461,7 @@ def fit_resistance(
     covariance = variance * np.linalg.inv(scaled.T @ scaled) * np.outer(scale, scale)
     std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     physical = np.asarray(physical)
-    model_x, model_rate = (
-        np.asarray(v) for v in _model(case, indices, data, jnp.asarray(physical))
-    )
+    model_x, model_rate = np.asarray(model_x), np.asarray(model_rate)
     sections = tuple(
         FittedSection(
             name=names[j],

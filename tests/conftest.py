@@ -35,6 +35,25 @@ def default_dict():
     return copy.deepcopy(_default_dict())
 
 
+@pytest.fixture
+def run_cli(capsys):
+    """``deployjax ARGS...`` run by the command line's ``main`` in this process:
+    returns (exit status, stdout, stderr). For what happens before and after the
+    JAX work (a process of its own would add seconds of imports per call); the
+    installed console script is run as a subprocess where the process matters."""
+    from deployjax.internal import main
+
+    def run(*args):
+        try:
+            status = main([str(arg) for arg in args])
+        except SystemExit as done:  # argparse's own refusals and --help
+            status = done.code
+        captured = capsys.readouterr()
+        return status, captured.out, captured.err
+
+    return run
+
+
 def _default_dict():
     if not hasattr(_default_dict, "cache"):
         _default_dict.cache = tomllib.loads(DEFAULT_CASE.read_text())

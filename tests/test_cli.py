@@ -48,12 +48,19 @@ def _run(*args):
         ["minimum"],
     ],
 )
-def test_help(command):
-    done = _run(*command, "--help")
-    assert done.returncode == 0
-    assert "usage: deployjax" in done.stdout
+def test_help(run_cli, command):
+    status, stdout, _ = run_cli(*command, "--help")
+    assert status == 0
+    assert "usage: deployjax" in stdout
     if command:
-        assert "--system" in done.stdout and "--json" in done.stdout
+        assert "--system" in stdout and "--json" in stdout
+
+
+def test_the_console_script_prints_help():
+    done = subprocess.run(
+        ["deployjax", "--help"], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0 and "usage: deployjax" in done.stdout
 
 
 def test_simulate_json(capsys):
@@ -163,7 +170,7 @@ BAD_CASES = {
 
 
 @pytest.mark.parametrize("name", sorted(BAD_CASES))
-def test_bad_case_file_exits_2(tmp_path, name):
+def test_bad_case_file_exits_2(tmp_path, run_cli, name):
     from deployjax import default_case_text
 
     old, new, expected = BAD_CASES[name]
@@ -171,11 +178,10 @@ def test_bad_case_file_exits_2(tmp_path, name):
     assert old in text
     path = tmp_path / "bad.toml"
     path.write_text(text.replace(old, new, 1))
-    done = _run("simulate", str(path), "--json")
-    assert done.returncode == 2
-    assert expected in done.stderr
-    assert "Traceback" not in done.stderr
-    assert done.stdout == ""
+    status, stdout, stderr = run_cli("simulate", path, "--json")
+    assert status == 2
+    assert expected in stderr and len(stderr.strip().splitlines()) == 1
+    assert stdout == ""
 
 
 def test_missing_file_and_bad_options_exit_2(tmp_path):
@@ -212,37 +218,39 @@ ENDED_AT_START = {
 
 
 @pytest.mark.parametrize("status", sorted(ENDED_AT_START))
-def test_runs_that_end_at_the_start_are_results(tmp_path, status):
+def test_runs_that_end_at_the_start_are_results(tmp_path, run_cli, status):
     path = _case_file(tmp_path, *ENDED_AT_START[status])
     case_before = open(path).read()
-    done = _run("simulate", path, "--json", "--plot", str(tmp_path / "run.png"))
-    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
-    out = json.loads(done.stdout)
+    code, stdout, stderr = run_cli(
+        "simulate", path, "--json", "--plot", tmp_path / "r.png"
+    )
+    assert code == 0, stderr
+    out = json.loads(stdout)
     assert out["status"] == status and out["deployment_time"] == 0.0
     # The history is the one point where the run ended (its start).
     assert out["series"]["t"] == [0.0] and out["series"]["x"] == [0.0]
     assert out["series"]["tension"] == [out["min_tension"]]
-    assert (tmp_path / "run.png").stat().st_size > 10_000
-    text = _run("simulate", path)
-    assert text.returncode == 0 and f"status:               {status} (" in text.stdout
-    assert "the run ended at t = 0" in text.stdout
+    assert (tmp_path / "r.png").stat().st_size > 10_000
+    code, stdout, _ = run_cli("simulate", path)
+    assert code == 0 and f"status:               {status} (" in stdout
+    assert "the run ended at t = 0" in stdout
     # No derivatives of a run that never moved or whose solver failed: the
     # status and the reason instead, exit 1.
-    done = _run("sensitivities", path, "--json")
-    assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
-    out = json.loads(done.stdout)
+    code, stdout, stderr = run_cli("sensitivities", path, "--json")
+    assert code == 1, stderr
+    out = json.loads(stdout)
     assert out["status"] == status and out["sensitivities"] is None
     assert out["reason"]
-    text = _run("sensitivities", path)
-    assert text.returncode == 1 and "no sensitivities:" in text.stdout
+    code, stdout, _ = run_cli("sensitivities", path)
+    assert code == 1 and "no sensitivities:" in stdout
     assert open(path).read() == case_before
 
 
-def test_ground_test_that_ends_at_the_start_is_a_result(tmp_path):
+def test_ground_test_that_ends_at_the_start_is_a_result(tmp_path, run_cli):
     path = _case_file(tmp_path, *ENDED_AT_START["stall"])
-    done = _run("ground-test", path, "--json")
-    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
-    out = json.loads(done.stdout)
+    code, stdout, stderr = run_cli("ground-test", path, "--json")
+    assert code == 0, stderr
+    out = json.loads(stdout)
     assert out["status"] == "stall" and out["series"]["t"] == [0.0]
 
 
@@ -273,11 +281,11 @@ BAD_OPTIONS = [
 
 
 @pytest.mark.parametrize("command,message", BAD_OPTIONS)
-def test_bad_numeric_options_exit_2(command, message):
-    done = _run(*command.split())
-    assert done.returncode == 2, (done.returncode, done.stderr)
-    assert message in done.stderr and "Traceback" not in done.stderr
-    assert done.stdout == ""
+def test_bad_numeric_options_exit_2(run_cli, command, message):
+    status, stdout, stderr = run_cli(*command.split())
+    assert status == 2, (status, stderr)
+    assert message in stderr.strip().splitlines()[-1]  # the refusal, last
+    assert stdout == ""
 
 
 def test_ctrl_c_exits_130_with_one_line_and_no_partial_output(tmp_path):

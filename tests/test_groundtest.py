@@ -327,6 +327,7 @@ def _run(*args):
 
 
 def test_cli_ground_test_csv_and_fit(tmp_path):
+    # The installed console script (its exit statuses are what a shell sees).
     csv = tmp_path / "test.csv"
     done = _run("ground-test", "--json", "--csv", str(csv))
     assert done.returncode == 0, done.stderr
@@ -357,26 +358,21 @@ def test_cli_ground_test_csv_and_fit(tmp_path):
     assert plot.read_bytes()[:4] == b"\x89PNG"
 
 
-def test_cli_fit_bad_input_exits_2(tmp_path):
+def test_cli_fit_bad_input_exits_2(tmp_path, run_cli):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,x\n1,2\n")
-    done = _run("fit", str(GROUND_CASE), str(bad))
-    assert (
-        done.returncode == 2
-        and "at least" in done.stderr
-        and "Traceback" not in done.stderr
+    status, _, stderr = run_cli("fit", GROUND_CASE, bad)
+    assert status == 2 and "at least" in stderr
+    assert len(stderr.strip().splitlines()) == 1
+    status, _, stderr = run_cli("fit", GROUND_CASE, tmp_path / "none.csv")
+    assert status == 2 and "no such measurement file" in stderr
+    status, _, _ = run_cli(
+        "ground-test", Path(dj.__file__).parent / "cases" / "default.toml", "--json"
     )
-    done = _run("fit", str(GROUND_CASE), str(tmp_path / "none.csv"))
-    assert done.returncode == 2 and "no such measurement file" in done.stderr
-    done = _run(
-        "ground-test",
-        str(Path(dj.__file__).parent / "cases" / "default.toml"),
-        "--json",
-    )
-    assert done.returncode == 0  # a mortar flight case also runs as a ground test
+    assert status == 0  # a mortar flight case also runs as a ground test
     drogue = tmp_path / "drogue.toml"
     drogue.write_text(
         dj.default_case_text().replace('system = "mortar"', 'system = "drogue"')
     )
-    done = _run("ground-test", str(drogue))
-    assert done.returncode == 2 and "drogue" in done.stderr
+    status, _, stderr = run_cli("ground-test", drogue)
+    assert status == 2 and "drogue" in stderr

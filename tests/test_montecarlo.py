@@ -413,21 +413,26 @@ def test_two_processes_give_the_same_results(run16, tmp_path, capsys):
         ),
     ],
 )
-def test_bad_distributed_environment_exits_2(environment, message):
+def test_bad_distributed_environment_exits_2(
+    monkeypatch, run_cli, environment, message
+):
     # The multi-process job's variables are checked like options: exit 2, one line
-    # naming the variable, before any work (and `import deployjax` never reads them).
-    env = {**os.environ, "DEPLOYJAX_COORDINATOR": "127.0.0.1:1", **environment}
-    done = subprocess.run(
-        [sys.executable, "-m", "deployjax", "montecarlo", "-n", "4"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env=env,
-    )
-    assert done.returncode == 2 and done.stdout == ""
-    (line,) = done.stderr.strip().splitlines()
+    # naming the variable, before any work.
+    for name, value in {"DEPLOYJAX_COORDINATOR": "127.0.0.1:1", **environment}.items():
+        monkeypatch.setenv(name, value)
+    status, stdout, stderr = run_cli("montecarlo", "-n", "4")
+    assert status == 2 and stdout == ""
+    (line,) = stderr.strip().splitlines()
     assert line.startswith("deployjax montecarlo: error: environment: ")
     assert message in line
+
+
+def test_import_never_reads_the_distributed_environment():
+    # `import deployjax` (and optimize) in a fresh process whose job variables are
+    # all wrong: nothing is read, nothing printed.
+    env = {**os.environ, "DEPLOYJAX_COORDINATOR": "localhost"}
+    env |= {"DEPLOYJAX_NUM_PROCESSES": "two", "DEPLOYJAX_PROCESS_ID": "2"}
+    env |= {"DEPLOYJAX_CPUS": "9999"}
     imported = subprocess.run(
         [sys.executable, "-c", "import deployjax, optimize"],
         capture_output=True,

@@ -1,5 +1,10 @@
 """Output options are checked before the work (exit 2, nothing written, no input
-replaced), and a write that still fails is reported after the result (exit 1)."""
+replaced), and a write that still fails is reported after the result (exit 1).
+
+The refusals run the command line's ``main`` in this process (what they check
+happens before any JAX work; a process of its own per case would add seconds of
+imports each); tests/test_cli.py runs the installed console script for the exit
+statuses a shell sees."""
 
 import json
 import os
@@ -25,17 +30,25 @@ def _run(*args, cwd=None):
     )
 
 
+@pytest.fixture(scope="module")
+def ground_test_record(tmp_path_factory):
+    """A ground test record of the default case (CSV), made once."""
+    path = tmp_path_factory.mktemp("record") / "record.csv"
+    done = _run("ground-test", "--csv", str(path))
+    assert done.returncode == 0, done.stderr
+    return path.read_bytes()
+
+
 @pytest.fixture
-def files(tmp_path):
+def files(tmp_path, ground_test_record):
     case = tmp_path / "case.toml"
     case.write_text(default_case_text())
     (tmp_path / "link.toml").symlink_to(case)
     (tmp_path / "a_file").write_text("not a directory")
     (tmp_path / "sub").mkdir()
     # A ground test record, under a name a plot could have.
-    done = _run("ground-test", str(case), "--csv", str(tmp_path / "record.csv"))
-    assert done.returncode == 0, done.stderr
-    (tmp_path / "record.png").write_bytes((tmp_path / "record.csv").read_bytes())
+    (tmp_path / "record.csv").write_bytes(ground_test_record)
+    (tmp_path / "record.png").write_bytes(ground_test_record)
     return tmp_path
 
 
@@ -63,13 +76,13 @@ REFUSED = [
 
 
 @pytest.mark.parametrize("command,message", REFUSED)
-def test_bad_outputs_are_refused_before_the_work(files, command, message):
+def test_bad_outputs_are_refused_before_the_work(files, run_cli, command, message):
     before = {p.name: p.read_bytes() for p in files.iterdir() if p.is_file()}
-    done = _run(*command.format(d=files).split())
-    assert done.returncode == 2, (done.returncode, done.stderr)
-    assert message in done.stderr
-    assert len(done.stderr.strip().splitlines()) == 1  # one line, no traceback
-    assert done.stdout == ""
+    status, stdout, stderr = run_cli(*command.format(d=files).split())
+    assert status == 2, (status, stderr)
+    assert message in stderr
+    assert len(stderr.strip().splitlines()) == 1  # one line, no traceback
+    assert stdout == ""
     after = {p.name: p.read_bytes() for p in files.iterdir() if p.is_file()}
     assert after == before  # nothing replaced, nothing new
 

@@ -127,11 +127,14 @@ def test_us1976_atmosphere_descending(default_dict):
     d["atmosphere"] = {"model": "us1976"}
     d["flight"].update(altitude=12000.0, velocity=150.0, flight_path_angle=-60.0)
     atmosphere = deployjax.US1976Atmosphere()
+    # The atmosphere's own values (tested in tests/test_atmosphere.py), compiled
+    # once: called op by op at every step of the reference, they took a minute.
+    density, pressure = jax.jit(atmosphere.density_at), jax.jit(atmosphere.pressure_at)
     ref = reference_simulate(
         d,
         "drogue",
-        density=lambda h: np.asarray(atmosphere.density_at(jnp.asarray(h))),
-        pressure=lambda h: np.asarray(atmosphere.pressure_at(jnp.asarray(h))),
+        density=lambda h: np.asarray(density(jnp.asarray(h, dtype=float))),
+        pressure=lambda h: np.asarray(pressure(jnp.asarray(h, dtype=float))),
     )
     result = simulate(case_from_dict(d, system="drogue"))
     np.testing.assert_allclose(

@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import equinox as eqx
@@ -64,22 +65,43 @@ def test_values_share_a_program_and_structures_do_not():
 _CHILD = """
 import json, sys
 import deployjax as dj
-result = dj.simulate(dj.default_case(system=sys.argv[1]))
-print(json.dumps({"statistics": dj.store_statistics(),
-                  "deployment_time": float(result.deployment_time),
-                  "status": dj.status_name(result.status)}))
+if sys.argv[1] == "small":  # a small stored program: the store's own mechanics
+    import jax.numpy as jnp
+    sys.path.insert(0, sys.argv[2])
+    from small_program import small
+    value = float(small(jnp.arange(4.0))["y"][-1])
+    print(json.dumps({"statistics": dj.store_statistics(), "value": value}))
+else:
+    result = dj.simulate(dj.default_case(system=sys.argv[1]))
+    print(json.dumps({"statistics": dj.store_statistics(),
+                      "deployment_time": float(result.deployment_time),
+                      "status": dj.status_name(result.status)}))
+"""
+
+
+#: The small stored function (in a module: the store keys a function by its
+#: module's source).
+_SMALL = """
+import jax.numpy as jnp
+import deployjax as dj
+
+small = dj.stored_jit(lambda x: {"y": jnp.cumsum(x) ** 2}, name="tests.small")
 """
 
 
 def _child(cache: Path, system: str = "drogue", **env) -> dict:
-    done = subprocess.run(
-        [sys.executable, "-c", _CHILD, system],
-        env={**os.environ, "DEPLOYJAX_CACHE_DIR": str(cache), **env},
-        capture_output=True,
-        text=True,
-        timeout=600,
-        cwd=ROOT,
-    )
+    """A fresh process that simulates the default case of ``system`` (or, for
+    ``"small"``, calls a small stored function) with ``cache`` as its cache."""
+    with tempfile.TemporaryDirectory(prefix="deployjax-test-module-") as module:
+        (Path(module) / "small_program.py").write_text(_SMALL)
+        done = subprocess.run(
+            [sys.executable, "-c", _CHILD, system, module],
+            env={**os.environ, "DEPLOYJAX_CACHE_DIR": str(cache), **env},
+            capture_output=True,
+            text=True,
+            timeout=600,
+            cwd=ROOT,
+        )
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(done.stdout)
 
@@ -105,19 +127,24 @@ def test_a_later_process_loads_instead_of_tracing(tmp_path):
         entry.unlink()
     fourth = _child(tmp_path)
     assert fourth["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}
-    # With the caches off nothing is loaded or written.
-    off = _child(tmp_path / "off", DEPLOYJAX_NO_CACHE="1")
+
+
+def test_with_the_caches_off_nothing_is_loaded_or_written(tmp_path):
+    # On a small stored program (the store's mechanics; the simulation's above).
+    on = _child(tmp_path / "on", "small")
+    assert on["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}
+    off = _child(tmp_path / "off", "small", DEPLOYJAX_NO_CACHE="1")
     assert off["statistics"] == {"loaded": 0, "stored": 0, "traced": 1}
     assert not (tmp_path / "off").exists()
-    assert off["deployment_time"] == first["deployment_time"]
+    assert off["value"] == on["value"] == 36.0  # (0 + 1 + 2 + 3) ** 2
 
 
 def test_an_unwritable_store_still_answers(tmp_path):
     blocked = tmp_path / "file"
     blocked.write_text("a file where the cache directory should be")
-    out = _child(blocked, system="mortar")
+    out = _child(blocked, "small")
     assert out["statistics"]["loaded"] == 0
-    assert out["status"] == "full_stretch"
+    assert out["value"] == 36.0
 
 
 def test_failed_checks_are_nan_not_host_callbacks():
