@@ -126,21 +126,31 @@ def _run_samples(indices, key, case, dispersions, lows, highs):
     return [np.asarray(o) for o in jax.device_get(out)]
 
 
+#: Samples per call of the compiled draws (`draw_samples`): one program per case
+#: structure, whatever the number of samples asked for.
+_DRAW_BLOCK = 1024
+
+
 def draw_samples(case: Case, indices, seed: int = 0) -> dict[str, np.ndarray]:
     """The dispersed parameter values of the given sample indices, by path (what
     [`monte_carlo`][deployjax.monte_carlo] simulates for those samples)."""
     if not case.dispersions:
         raise ValueError("the case has no [[dispersions]]")
     lows, highs = _physical_bounds(case)
-    values = _draw_batch(
-        jnp.asarray(indices),
-        jax.random.key_data(jax.random.key(seed)),
-        canonical_case(case.without_study_settings()),
-        case.dispersions,
-        lows,
-        highs,
-    )
-    values = np.asarray(values)
+    indices = np.asarray(indices)
+    key_data = jax.random.key_data(jax.random.key(seed))
+    base = canonical_case(case.without_study_settings())
+    blocks = [np.empty((0, len(case.dispersions)))]
+    for first in range(0, len(indices), _DRAW_BLOCK):
+        block = indices[first : first + _DRAW_BLOCK]
+        # Padded with its last index to the block's size (each draw depends on its
+        # own index only).
+        padded = np.pad(block, (0, _DRAW_BLOCK - len(block)), mode="edge")
+        values = _draw_batch(
+            jnp.asarray(padded), key_data, base, case.dispersions, lows, highs
+        )
+        blocks.append(np.asarray(values)[: len(block)])
+    values = np.concatenate(blocks)
     return {d.parameter: values[:, j] for j, d in enumerate(case.dispersions)}
 
 
@@ -433,7 +443,9 @@ def monte_carlo(
         system: the system to simulate (default ``case.deployment.system``).
         chunk_size: samples per compiled batch (rounded up to a multiple of the
             number of devices); memory grows with it (the solver state of every
-            sample in the chunk, a few hundred numbers each).
+            sample in the chunk, a few hundred numbers each). A run of fewer
+            samples pads its one batch: runs of any size share the compiled
+            program of a case.
         devices: the devices to shard each chunk over (default: all local
             devices, ``jax.local_devices()``).
         callback: called with (samples done by this process, samples) after each
@@ -461,7 +473,7 @@ def monte_carlo(
             stacklevel=2,
         )
     devices = list(jax.local_devices() if devices is None else devices)
-    chunk = -(-min(chunk_size, samples) // len(devices)) * len(devices)
+    chunk = -(-chunk_size // len(devices)) * len(devices)
     mesh = Mesh(np.array(devices), ("samples",))
     sharding = NamedSharding(mesh, PartitionSpec("samples"))
     lows, highs = _physical_bounds(case)

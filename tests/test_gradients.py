@@ -1,7 +1,7 @@
 """Gradients through the simulation against central finite differences, for every
 parameter deployjax reports a derivative for (each system, and the mortar descending
-through the U.S. 1976 atmosphere), across
-section jumps and rocket burnout."""
+through the U.S. 1976 atmosphere), across section jumps, rocket burnout and the
+snatch phase; reverse mode under vmap against forward mode."""
 
 import equinox as eqx
 import jax
@@ -19,11 +19,12 @@ from deployjax import (
     set_parameter,
     simulate,
     simulate_case,
-    status_code,
+    status_names,
 )
 from deployjax.internal import DIFFERENTIABLE_OUTPUTS, result_jacobian
 
-OUTPUTS = DIFFERENTIABLE_OUTPUTS
+#: Every default-case run reaches full stretch, so the snatch load is one of them.
+OUTPUTS = (*DIFFERENTIABLE_OUTPUTS, "snatch_load")
 
 #: Paths whose derivatives deployjax does not report (settings and requirements the
 #: run does not read).
@@ -60,13 +61,9 @@ PARAMETERS["mortar-us1976"] = _reported_paths(
 
 
 def _values(case):
-    result = simulate(case, save_series=False)
-    return {name: float(getattr(result, name)) for name in OUTPUTS}
-
-
-def _outputs(case):
-    result = simulate_case(case, save_series=False)
-    return {name: getattr(result, name) for name in OUTPUTS}
+    """The outputs, from the compiled program that reports their derivatives (its
+    values at the shifted cases give the differences: one program per system)."""
+    return result_jacobian(case)[0]
 
 
 def _jacobian(case):
@@ -78,6 +75,7 @@ def _tight(default_dict, system):
     # Tolerances are array leaves: tightening them reuses the compiled Jacobian.
     default_dict["simulation"].update(rtol=1e-11, atol=1e-11)
     default_dict["mortar"]["ejection_velocity"] = 45.0  # tension stays positive
+    default_dict["snatch"]["damping_ratio"] = 0.1  # the damping term's derivatives
     return canonical_case(case_from_dict(default_dict, system=system))
 
 
@@ -93,7 +91,14 @@ def cases():
         if name.endswith("-us1976"):
             d = _descending_us1976(d)
         case = _tight(d, name.split("-")[0])
-        out[name] = (case, _jacobian(case), _values(case))
+        values, jacobian, _ = result_jacobian(case)
+        out[name] = (case, jacobian, values)
+    # The Jacobian's values are the simulation's (the differences use them); the
+    # two programs differ in rounding (measured: 1.5e-16 relative, the snatch load).
+    plain = simulate(out["mortar"][0], save_series=False)
+    for name in OUTPUTS:
+        expected = float(getattr(plain, name))
+        assert out["mortar"][2][name] == pytest.approx(expected, rel=1e-14), name
     return out
 
 
@@ -115,37 +120,51 @@ def test_gradient_matches_central_difference(cases, system, path):
         assert abs(ad - fd) <= 1e-4 * scale, (name, ad, fd)
 
 
-def test_gradients_finite_under_vmap_with_stall_and_time_limit(cases):
-    # Reverse mode under vmap (robust design's surrogate) over a batch that mixes a
-    # stall, the time limit and full stretch: one backward pass of a weighted sum
-    # of every output, against the unbatched forward-mode Jacobian.
-    case, _, _ = cases["drogue"]
-    drag_areas = jnp.array([0.05, 0.5, 2.0, 6.0])  # stall, ..., full stretch
-    limits = jnp.array([20.0, 20.0, 2.0, 20.0])  # the third hits the time limit
+def test_reverse_mode_under_vmap_across_stalls_time_limit_and_full_stretch(cases):
+    # Reverse mode (jax.grad through diffrax's checkpointed loop) under vmap, over a
+    # batch that mixes a stall at the start, a stall in the lines, the time limit
+    # and full stretch with its snatch phase: one backward pass of a weighted sum
+    # of every output, against each element's unbatched forward-mode Jacobian.
+    case, _, _ = cases["mortar"]
+    velocities = jnp.array([0.0, 9.0, 45.0, 38.0, 45.0])
+    limits = jnp.array([20.0, 20.0, 0.05, 20.0, 20.0])  # the third: time limit
     weights = {"deployment_time": 1.0, "rate_at_end": 0.3, "min_tension": 1e-3}
     weights |= {"deployed_length": 0.7, "vehicle_velocity_at_end": 0.1}
+    weights |= {"snatch_load": 1e-4}  # NaN short of full stretch: its term too
 
-    def build(area, limit):
-        c = eqx.tree_at(lambda c: c.drogue.drag_area, case, area)
+    def build(velocity, limit):
+        c = eqx.tree_at(lambda c: c.mortar.ejection_velocity, case, velocity)
         return eqx.tree_at(lambda c: c.simulation.time_limit, c, limit)
 
     def weighted(c):
-        outputs = _outputs(c)
-        return sum(w * outputs[name] for name, w in weights.items())
+        result = simulate_case(c, save_series=False)
+        total = sum(w * getattr(result, name) for name, w in weights.items())
+        return total, (result.status, result.snatch_load)
 
-    batch = jax.vmap(build)(drag_areas, limits)
-    grad = eqx.filter_jit(jax.vmap(jax.grad(weighted)))(batch)
-    values = eqx.filter_jit(jax.vmap(lambda c: simulate_case(c, save_series=False)))(
-        batch
-    )
-    assert set(np.asarray(status_code(values.status)).tolist()) == {0, 1, 2}
+    batch = jax.vmap(build)(velocities, limits)
+    backward = eqx.filter_jit(jax.vmap(jax.grad(weighted, has_aux=True)))
+    grad, (status, snatch) = backward(batch)
+    names = status_names(status)
+    assert names == ["stall", "stall", "time_limit", "full_stretch", "full_stretch"]
+    snatch = np.asarray(snatch)
+    assert np.isnan(snatch[:3]).all() and np.isfinite(snatch[3:]).all()
     for leaf in jax.tree.leaves(grad):
         assert np.all(np.isfinite(np.asarray(leaf)))
-    # Each element's gradient equals the unbatched derivative.
-    for i in range(len(drag_areas)):
-        single = _jacobian(canonical_case(build(drag_areas[i], limits[i])))
-        for path in ("drogue.drag_area", "vehicle.mass", "simulation.time_limit"):
-            expected = sum(w * single[name][path] for name, w in weights.items())
+    # Each element's gradient equals the unbatched derivative; a result that does
+    # not exist (the snatch load short of full stretch) contributes nothing.
+    paths = ("mortar.ejection_velocity", "vehicle.mass", "simulation.time_limit")
+    paths += ("snatch.stiffness", "bag.mass")
+    for i in range(len(velocities)):
+        values, single, _ = result_jacobian(
+            canonical_case(build(velocities[i], limits[i]))
+        )
+        assert np.isfinite(values["snatch_load"]) == (i >= 3)
+        for path in paths:
+            expected = sum(
+                w * single[name][path]
+                for name, w in weights.items()
+                if np.isfinite(values[name])
+            )
             np.testing.assert_allclose(
                 get_parameter(grad, path)[i], expected, rtol=1e-9, atol=1e-12
             )

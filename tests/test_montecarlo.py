@@ -66,6 +66,20 @@ def test_samples_equal_single_simulations(dispersed, run16):
         )
 
 
+def test_draws_do_not_depend_on_which_samples_are_asked_for(dispersed, run16):
+    # draw_samples compiles one block of draws and pads the last: a sample's values
+    # are the same asked for alone, in a long run or across a block's end.
+    many = dj.draw_samples(dispersed, np.arange(3000), seed=3)
+    some = dj.draw_samples(dispersed, [2999, 7, 1024, 1023], seed=3)
+    for path, values in some.items():
+        np.testing.assert_array_equal(values, many[path][[2999, 7, 1024, 1023]])
+        np.testing.assert_array_equal(
+            many[path][:N], run16.values[:, run16.parameters.index(path)]
+        )
+    empty = dj.draw_samples(dispersed, [], seed=3)
+    assert all(v.shape == (0,) for v in empty.values())
+
+
 def test_results_do_not_depend_on_chunking_or_sample_count(dispersed, run16):
     whole = dj.monte_carlo(dispersed, N, seed=3, chunk_size=N)
     _assert_same(run16, whole)
@@ -74,6 +88,13 @@ def test_results_do_not_depend_on_chunking_or_sample_count(dispersed, run16):
     np.testing.assert_array_equal(fewer.values, run16.values[:25])
     other_seed = dj.monte_carlo(dispersed, N, seed=4, chunk_size=CHUNK)
     assert not np.array_equal(other_seed.values, run16.values)
+    # A run smaller than a chunk pads it: the same program, the same first samples.
+    before = dj.store_statistics()
+    five = dj.monte_carlo(dispersed, 5, seed=3, chunk_size=CHUNK)
+    assert dj.store_statistics() == before
+    np.testing.assert_array_equal(five.values, run16.values[:5])
+    np.testing.assert_array_equal(five.status, run16.status[:5])
+    np.testing.assert_array_equal(five.min_tension, run16.min_tension[:5])
 
 
 def test_running_minimum_equals_the_minimum_over_the_saved_steps(dispersed, run16):

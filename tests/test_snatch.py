@@ -1,11 +1,10 @@
 """The snatch phase after full stretch (the ``[snatch]`` table), against closed forms,
-conservation laws, an independent scipy integration and finite differences."""
+conservation laws and an independent scipy integration (its derivatives against
+finite differences: tests/test_gradients.py)."""
 
 import copy
 import math
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -216,67 +215,10 @@ def test_snatch_phase_against_scipy(default_dict, name):
 
 
 # ------------------------------------------------------------------ gradients
-
-GRADIENT_PATHS = {
-    "mortar": ("mortar.ejection_velocity", "bag.mass", "snatch.stiffness"),
-    "drogue": ("drogue.drag_area", "snatch.damping_ratio", "snatch.stiffness"),
-    "rocket": ("rocket.total_impulse", "bag.mass", "snatch.elastic_length"),
-}
-
-
-@pytest.mark.parametrize("system", list(GRADIENT_PATHS))
-def test_snatch_load_gradient_against_finite_differences(default_dict, system):
-    # Damped, so that the damping term's derivatives are in; one compiled program
-    # per system gives the load and its derivative along a direction (forward mode),
-    # at the design for the derivatives and at the shifted designs for the
-    # differences.
-    paths = GRADIENT_PATHS[system]
-    # At the default rtol 1e-8 the derivatives differ from converged differences
-    # by up to 1.2e-5 (the rocket's bag.mass): the solver's error, not the
-    # derivative's; at 1e-12 by 4e-9.
-    snatch = {"damping_ratio": 0.1, "elastic_length": 40.0}
-    case = _case(default_dict, system, snatch=snatch, tight=True)
-
-    @jax.jit
-    def load_and_derivative(values, direction):
-        def load(values):
-            changed = dj.set_parameters(case, dict(zip(paths, values, strict=True)))
-            result = dj.simulate_case(
-                changed, save_series=False, adjoint=dj.FORWARD_MODE
-            )
-            return result.snatch_load
-
-        return jax.jvp(load, (values,), (direction,))
-
-    values = jnp.stack([dj.get_parameter(case, p) for p in paths])
-    for i, path in enumerate(paths):
-        direction = jnp.zeros_like(values).at[i].set(1.0)
-        load, derivative = load_and_derivative(values, direction)
-        step = 1e-5 * float(values[i])
-        high, _ = load_and_derivative(values + step * direction, direction)
-        low, _ = load_and_derivative(values - step * direction, direction)
-        central = float(high - low) / (2 * step)
-        # Measured: 2.2e-8 relative at worst (the mortar's bag.mass).
-        assert float(derivative) == pytest.approx(central, rel=2e-7), path
-
-
-def test_snatch_gradients_finite_under_vmap_when_some_samples_stall(default_dict):
-    case = _case(default_dict, "mortar")
-    velocities = jnp.array([0.0, 5.0, 38.0, 45.0])  # the first two stall
-
-    def load(velocity):
-        changed = dj.set_parameter(case, "mortar.ejection_velocity", velocity)
-        result = dj.simulate_case(changed, save_series=False)
-        return result.snatch_load, result.status
-
-    values, statuses = jax.jit(jax.vmap(load))(velocities)
-    names = dj.status_names(statuses)
-    assert names[:2] == ["stall", "stall"] and names[2:] == ["full_stretch"] * 2
-    assert np.isnan(values[:2]).all() and np.isfinite(values[2:]).all()
-    gradients = jax.jit(jax.vmap(jax.grad(lambda v: load(v)[0])))(velocities)
-    # Reverse mode here; forward mode (the optimizers') in the test above.
-    assert np.isfinite(gradients).all()
-    assert (gradients[:2] == 0).all() and (gradients[2:] > 0).all()
+# The snatch load's derivatives (every reported parameter, each system, damped)
+# against central differences, and reverse mode under vmap over a batch with stalled
+# samples, are in tests/test_gradients.py, with the other results' derivatives (one
+# compiled program per system serves both).
 
 
 # ------------------------------------------------------- without [snatch]
