@@ -133,7 +133,8 @@ _DRAW_BLOCK = 1024
 
 def draw_samples(case: Case, indices, seed: int = 0) -> dict[str, np.ndarray]:
     """The dispersed parameter values of the given sample indices, by path (what
-    [`monte_carlo`][deployjax.monte_carlo] simulates for those samples)."""
+    [`monte_carlo`][deployjax.monte_carlo] simulates for those samples). One
+    compiled block of draws per case structure serves any number of indices."""
     if not case.dispersions:
         raise ValueError("the case has no [[dispersions]]")
     lows, highs = _physical_bounds(case)
