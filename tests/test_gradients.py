@@ -26,6 +26,14 @@ from deployjax.internal import DIFFERENTIABLE_OUTPUTS, result_jacobian
 #: Every default-case run reaches full stretch, so the snatch load is one of them.
 OUTPUTS = (*DIFFERENTIABLE_OUTPUTS, "snatch_load")
 
+#: Derivatives of the snatch load held to a tighter tolerance (2e-7 relative;
+#: measured at rtol 1e-11: 2.7e-8 at worst, the drogue's drag area).
+SNATCH_TIGHT = {
+    "mortar": ("mortar.ejection_velocity", "bag.mass", "snatch.stiffness"),
+    "drogue": ("drogue.drag_area", "snatch.damping_ratio", "snatch.stiffness"),
+    "rocket": ("rocket.total_impulse", "bag.mass", "snatch.elastic_length"),
+}
+
 #: Paths whose derivatives deployjax does not report (settings and requirements the
 #: run does not read).
 NOT_REPORTED = ("constraints.", "optimize.", "simulation.rtol", "simulation.atol")
@@ -118,6 +126,8 @@ def test_gradient_matches_central_difference(cases, system, path):
         scale = max(abs(fd), 1e-6 * abs(float(values[name])) / size, 1e-9)
         assert np.isfinite(ad)
         assert abs(ad - fd) <= 1e-4 * scale, (name, ad, fd)
+        if name == "snatch_load" and path in SNATCH_TIGHT.get(system, ()):
+            assert ad == pytest.approx(fd, rel=2e-7), (name, ad, fd)
 
 
 def test_reverse_mode_under_vmap_across_stalls_time_limit_and_full_stretch(cases):
