@@ -302,10 +302,24 @@ def _refine_minimum(args, minimum: "TensionMinimum"):
     return jnp.where(ok, polished, value), jnp.where(ok, polished_time, time)
 
 
+class _SnatchCarry(eqx.Module):
+    """The snatch phase's part of the carry (`_Carry.snatch`): where the phase is,
+    whether the rocket still burns, whether it is over (or never started) and
+    whether a solve failed. Set from the deployment's end when the phase starts."""
+
+    time: FloatScalar
+    state: Float[Array, "4"]
+    burning: Array
+    done: Array
+    failed: Array
+    num_steps: IntScalar
+
+
 class _Carry(eqx.Module):
-    """What one segment hands the next (`_run_segment`): where the run is, which
-    section is at the bag mouth, whether the rocket still burns, how it ended (a
-    `Status` item, as diffrax carries ``RESULTS``) and the running minimum of T_V."""
+    """What one segment hands the next (`_run_segment`): where the deployment is,
+    which section is at the bag mouth, whether the rocket still burns, how it ended
+    (a `Status` item, as diffrax carries ``RESULTS``), the running minimum of T_V,
+    and, with a ``[snatch]`` table, the snatch phase's own part."""
 
     time: FloatScalar
     state: Float[Array, "4"]
@@ -318,12 +332,14 @@ class _Carry(eqx.Module):
     num_steps: IntScalar
     samples: Float[Array, "samples 4"]
     sampled: Array
+    snatch: _SnatchCarry | None
 
 
 @dataclasses.dataclass(frozen=True)
 class _Run:
     """The fixed parts of one run, shared by all its segments: the case, the
-    dynamics, what to save, and the diffrax objects of every segment's solve."""
+    dynamics, what to save, how many segments the deployment and the snatch phase
+    have, and the diffrax objects of every segment's solve."""
 
     case: Case
     dynamics: AbstractDynamics
@@ -332,70 +348,114 @@ class _Run:
     save_steps: bool
     burnout_time: FloatScalar | float  # inf without a rocket
     n_sections: int
+    deployment_segments: int  # a section each, and one more at a rocket's burnout
+    snatch_segments: int  # 0 without [snatch]; 1, or 2 for a rocket
     solve: dict
 
 
-def _first_event(t, y, args, **kwargs):
-    """Falls through zero at the first of the section's end (x = end) and a stall
-    (rate = 0): both are positive inside a segment (see ``_bisection.py``)."""
-    segment = args[1]
-    return jnp.minimum(segment.end - y[0], y[1])
+# One diffrax solve serves both phases. The scan's steps after the deployment's
+# segments are the snatch phase's: the solve's ``args`` are ``(case, segment,
+# dynamics, in_snatch)``, and the functions below pick the phase's equations with
+# ``lax.cond`` on ``in_snatch`` (the scan's step index, the same in every lane of a
+# batch, so a batch does not evaluate both). ``in_snatch`` is None without [snatch].
+# Compiled once instead of twice, the solver's machinery (steps, error control,
+# events, saving) is about a third of a program smaller.
+
+
+def _by_phase(args, deployment, snatch):
+    """``deployment(case, segment, dynamics)`` in the deployment's segments,
+    ``snatch(case, burning)`` in the snatch phase's."""
+    case, segment, dynamics, in_snatch = args
+    if in_snatch is None:
+        return deployment(case, segment, dynamics)
+    return jax.lax.cond(
+        in_snatch,
+        lambda: snatch(case, segment.burning),
+        lambda: deployment(case, segment, dynamics),
+    )
+
+
+def _field(t, y, args):
+    """d(state)/dt: eqs. (1)-(2) (`vector_field`), or the snatch phase's equations
+    (`snatch_vector_field`)."""
+    return _by_phase(
+        args,
+        lambda *deployment: vector_field(t, y, deployment),
+        lambda case, burning: snatch_vector_field(t, y, (case, burning)),
+    )
+
+
+def _event(t, y, args, **kwargs):
+    """Falls through zero where the segment ends. In the deployment: at the first of
+    the section's end (x = end) and a stall (rate = 0), both positive inside a segment
+    (see ``_bisection.py``). In the snatch phase: dT/dt, at the first maximum of the
+    lines' tension."""
+    return _by_phase(
+        args,
+        lambda case, segment, dynamics: jnp.minimum(segment.end - y[0], y[1]),
+        lambda case, burning: tension_rate(t, y, case, burning),
+    )
 
 
 def _save_point(t, y, args):
-    """What is saved at a step: the state, T_V and dT_V/dt, and dy/dt."""
-    tension, tension_rate = tension_and_rate(t, y, *args)
-    return y, tension, tension_rate, vector_field(t, y, args)
+    """What is saved at a step: the state, the tension (T_V in the deployment, the
+    stretched lines' T in the snatch phase), its time derivative, and dy/dt."""
+    return _by_phase(
+        args,
+        lambda *deployment: (
+            y,
+            *tension_and_rate(t, y, *deployment),
+            vector_field(t, y, deployment),
+        ),
+        lambda case, burning: (
+            y,
+            snatch_forces(t, y, case, burning).tension,
+            tension_rate(t, y, case, burning),
+            snatch_vector_field(t, y, (case, burning)),
+        ),
+    )
 
 
-def _solve_options(
-    field, save_point, event, solver, settings, adjoint, save_steps: bool, **saveat
-) -> dict:
+def _tracked_tension(t, y, args):
+    """T_V and dT_V/dt for the tension minimum's tracker (`._tracking`): zeros in
+    the snatch phase, whose segments do not count towards the minimum."""
+    return _by_phase(
+        args,
+        lambda *deployment: tension_and_rate(t, y, *deployment),
+        lambda case, burning: (jnp.zeros_like(y[0]), jnp.zeros_like(y[0])),
+    )
+
+
+def _solver_parts(settings, adjoint, save_steps: bool) -> dict:
     """The keyword arguments of ``diffrax.diffeqsolve`` that stay the same from one
-    segment to the next: the vector field ``field``, what ``save_point`` saves at
-    the end (and at every step with ``save_steps``), the ``event`` condition (falls
-    through zero, bisected), the solver and the case's tolerances."""
+    segment to the next: the vector field, what is saved at the end (and at every
+    step with ``save_steps``), the event (falls through zero, bisected), the solver
+    and the case's tolerances. The minimum of T_V is tracked inside the solver
+    (`TrackingSolver`, which reads the solver state at the end); the points of every
+    step are saved only when a series or samples are asked for: under vmap the
+    saved-step buffers (max_steps points per lane) dominate the cost."""
     import diffrax
 
     from ._bisection import EventBisection
+    from ._tracking import tracking_solver
 
-    end = diffrax.SubSaveAt(t1=True, fn=save_point)
-    subs = [diffrax.SubSaveAt(t0=True, steps=True, fn=save_point), end]
+    end = diffrax.SubSaveAt(t1=True, fn=_save_point)
+    subs = [diffrax.SubSaveAt(t0=True, steps=True, fn=_save_point), end]
     return dict(
-        terms=diffrax.ODETerm(field),
-        solver=solver,
-        saveat=diffrax.SaveAt(subs=subs if save_steps else [end], **saveat),
+        terms=diffrax.ODETerm(_field),
+        solver=tracking_solver(adjoint, _tracked_tension),
+        saveat=diffrax.SaveAt(subs=subs if save_steps else [end], solver_state=True),
         stepsize_controller=diffrax.PIDController(
             rtol=settings.rtol, atol=settings.atol
         ),
         event=diffrax.Event(
-            cond_fn=event,
+            cond_fn=_event,
             root_finder=EventBisection(),  # type: ignore[call-arg]  # see _bisection.py
             direction=False,
         ),
         max_steps=settings.max_steps,
         adjoint=adjoint,
         throw=False,
-    )
-
-
-def _solver_parts(settings, adjoint, save_steps: bool) -> dict:
-    """`_solve_options` of the deployment's segments. The minimum of T_V is tracked
-    inside the solver (`TrackingSolver`, which reads the solver state at the end);
-    the points of every step are saved only when a series or samples are asked
-    for: under vmap the saved-step buffers (max_steps points per lane) dominate the
-    cost."""
-    from ._tracking import tracking_solver
-
-    return _solve_options(
-        vector_field,
-        _save_point,
-        _first_event,
-        tracking_solver(adjoint),
-        settings,
-        adjoint,
-        save_steps,
-        solver_state=True,
     )
 
 
@@ -411,16 +471,22 @@ class _SegmentEnd(eqx.Module):
     timed_out: Array
 
 
-def _segment_end(run: _Run, carry: _Carry, segment, solution) -> _SegmentEnd:
-    """Which event ended the segment: the section's end (full stretch if it was the
-    last section), a stall, burnout or the time limit; or a solver failure."""
+def _solved(solution) -> Array:
+    """Whether a solve succeeded (reached its end time or its event)."""
     import diffrax
 
-    active = ~carry.done
-    final_state = solution.ys[-1][0][-1]
-    ok = (solution.result == diffrax.RESULTS.successful) | (
+    return (solution.result == diffrax.RESULTS.successful) | (
         solution.result == diffrax.RESULTS.event_occurred
     )
+
+
+def _segment_end(
+    run: _Run, carry: _Carry, active: Array, segment, solution
+) -> _SegmentEnd:
+    """Which event ended the segment: the section's end (full stretch if it was the
+    last section), a stall, burnout or the time limit; or a solver failure."""
+    final_state = solution.ys[-1][0][-1]
+    ok = _solved(solution)
     # Which of the two the event was: the one that is zero at the event time.
     segment_end_distance = segment.end - final_state[0]
     hit_boundary = solution.event_mask & (segment_end_distance <= final_state[1])
@@ -445,7 +511,7 @@ def _segment_end(run: _Run, carry: _Carry, segment, solution) -> _SegmentEnd:
 
 def _segment_points(solution, valid_run):
     """Every saved point of a segment, both ends included, in time order: times,
-    states, T_V, dT_V/dt, dy/dt and which points are real."""
+    states, tensions, their time derivatives, dy/dt and which points are real."""
     steps, final = solution.ys
     times = jnp.concatenate([solution.ts[0], solution.ts[1]])
     order = jnp.argsort(times)
@@ -477,34 +543,98 @@ def _status_after(status: Status, end: _SegmentEnd) -> Status:
     return Status.where(end.failed, Status.solver_failure, status)  # type: ignore[arg-type]
 
 
-def _run_segment(run: _Run, carry: _Carry, _) -> tuple[_Carry, Series | None]:
-    """Integrate one segment (a section, or the rocket's burn inside one) from the
-    carry's state to its first event, burnout or the time limit (``jax.lax.scan``'s
-    step: a segment after the end changes nothing)."""
+def _snatch_start(run: _Run, carry: _Carry) -> _SnatchCarry:
+    """The snatch phase at the deployment's end ``carry``: it runs only where the
+    deployment reached full stretch and something is left to arrest (m_a > 0; a
+    zero arrested mass gives a zero load at full stretch)."""
+    case = run.case
+    reached = carry.status == Status.full_stretch
+    something = arrested_mass(case, carry.time) > 0
+    # With damping the tension jumps to c * rate at full stretch and may fall at once.
+    rising = tension_rate(carry.time, carry.state, case, carry.burning) > 0
+    return _SnatchCarry(
+        time=carry.time,
+        state=carry.state,
+        burning=carry.burning,
+        done=~(reached & something & rising),
+        failed=jnp.asarray(False),
+        num_steps=jnp.asarray(0),
+    )
+
+
+def _snatch_after(
+    run: _Run, carry: _Carry, snatch: _SnatchCarry, in_snatch, solution
+) -> tuple[_SnatchCarry, Array]:
+    """The snatch part of the carry after a segment, and whether the segment was
+    the snatch phase's and its solve succeeded. The phase ends at the tension's
+    first maximum (its event), at the phase's end time (full stretch plus
+    ``simulation.time_limit``) or at a failure; it goes on after a burnout."""
+    active = in_snatch & ~snatch.done
+    ok = _solved(solution)
+    proceed = active & ok
+    reached_end = proceed & ~solution.event_mask
+    phase_end = carry.time + run.case.simulation.time_limit
+    burnout = reached_end & snatch.burning & (run.burnout_time < phase_end)
+    new = _SnatchCarry(
+        time=jnp.where(proceed, solution.ts[-1][-1], snatch.time),
+        state=jnp.where(proceed, solution.ys[-1][0][-1], snatch.state),
+        burning=snatch.burning & ~burnout,
+        done=snatch.done | (active & ~ok) | (proceed & ~burnout),
+        failed=snatch.failed | (active & ~ok),
+        num_steps=snatch.num_steps
+        + jnp.where(active, solution.stats["num_accepted_steps"], 0),
+    )
+    return new, proceed
+
+
+def _run_segment(run: _Run, carry: _Carry, index) -> tuple[_Carry, Series | None]:
+    """Integrate one segment (a section, the rocket's burn inside one, or the snatch
+    phase) from where the carry is to its first event, burnout or the time limit
+    (``jax.lax.scan``'s step ``index``: a segment after the end changes nothing)."""
     import diffrax
 
     from ._tracking import close
 
     case, dynamics = run.case, run.dynamics
-    active = ~carry.done
-    segment = segment_at(case, carry.section, carry.burning)
     time_limit = case.simulation.time_limit
-    end_time = jnp.where(
-        carry.burning, jnp.minimum(run.burnout_time, time_limit), time_limit
-    )
-    args = (case, segment, dynamics)
+    snatch, in_snatch = carry.snatch, None
+    active = ~carry.done
+    t0, y0, burning = carry.time, carry.state, carry.burning
+    end_time = jnp.where(burning, jnp.minimum(run.burnout_time, time_limit), time_limit)
+    if snatch is not None:
+        in_snatch = index >= run.deployment_segments
+        starting = index == run.deployment_segments
+        snatch = jax.tree.map(
+            functools.partial(jnp.where, starting), _snatch_start(run, carry), snatch
+        )
+        phase_end = carry.time + time_limit
+        snatch_end_time = jnp.where(
+            snatch.burning, jnp.minimum(run.burnout_time, phase_end), phase_end
+        )
+        t0 = jnp.where(in_snatch, snatch.time, t0)
+        y0 = jnp.where(in_snatch, snatch.state, y0)
+        burning = jnp.where(in_snatch, snatch.burning, burning)
+        end_time = jnp.where(in_snatch, snatch_end_time, end_time)
+        active = jnp.where(in_snatch, ~snatch.done, active)
+    segment = segment_at(case, carry.section, burning)
     solution = diffrax.diffeqsolve(
-        t0=carry.time,
-        t1=jnp.where(active, jnp.maximum(end_time, carry.time), carry.time),
+        t0=t0,
+        t1=jnp.where(active, jnp.maximum(end_time, t0), t0),
         dt0=None,
-        y0=carry.state,
-        args=args,
+        y0=y0,
+        args=(case, segment, dynamics, in_snatch),
         **run.solve,
     )
     final = solution.ys[-1]
     final_time = solution.ts[-1][-1]
-    end = _segment_end(run, carry, segment, solution)
+    deploying = ~carry.done if in_snatch is None else ~carry.done & ~in_snatch
+    end = _segment_end(run, carry, deploying, segment, solution)
+    proceed = end.proceed
+    if snatch is not None:
+        snatch, snatch_proceed = _snatch_after(run, carry, snatch, in_snatch, solution)
+        proceed = proceed | snatch_proceed
 
+    args = (case, segment, dynamics)
     minimum = close(solution.solver_state, final_time, final[1][-1], final[2][-1])
     seg_min, seg_min_time = _refine_minimum(args, minimum)
     seg_min = jnp.where(end.proceed, seg_min, jnp.inf)
@@ -512,13 +642,14 @@ def _run_segment(run: _Run, carry: _Carry, _) -> tuple[_Carry, Series | None]:
     samples, sampled = carry.samples, carry.sampled
     series = None
     if run.save_steps:
-        points = _segment_points(solution, end.proceed)
+        points = _segment_points(solution, proceed)
         if run.sample_times is not None:
-            # States at the requested times inside this segment: cubic Hermite
-            # interpolation between the saved steps (states and their derivatives).
+            # States at the requested times inside this deployment segment: cubic
+            # Hermite interpolation between the saved steps (states and their
+            # derivatives).
             times, states, _, _, derivatives, valid = points
             inside, evaluated = _interpolate(
-                run.sample_times, times, states, derivatives, valid
+                run.sample_times, times, states, derivatives, valid & end.proceed
             )
             samples = jnp.where(inside[:, None], evaluated, samples)
             sampled = sampled | inside
@@ -534,9 +665,10 @@ def _run_segment(run: _Run, carry: _Carry, _) -> tuple[_Carry, Series | None]:
         min_tension=jnp.where(better, seg_min, carry.min_tension),
         min_tension_time=jnp.where(better, seg_min_time, carry.min_tension_time),
         num_steps=carry.num_steps
-        + jnp.where(active, solution.stats["num_accepted_steps"], 0),
+        + jnp.where(deploying, solution.stats["num_accepted_steps"], 0),
         samples=samples,
         sampled=sampled,
+        snatch=snatch,
     )
     return new, series
 
@@ -559,6 +691,17 @@ def _initial_carry(run: _Run) -> _Carry:
     stalled0 = (state0[1] <= 0) & (forces0.deployment_acceleration <= 0)
     n_samples = 0 if run.sample_times is None else run.sample_times.shape[0]
     zero_time = jnp.zeros_like(case.simulation.time_limit)
+    snatch = None
+    if run.snatch_segments:
+        # A placeholder until the phase starts (`_snatch_start`).
+        snatch = _SnatchCarry(
+            time=zero_time,
+            state=state0,
+            burning=burning0,
+            done=jnp.asarray(True),
+            failed=jnp.asarray(False),
+            num_steps=jnp.asarray(0),
+        )
     return _Carry(
         time=zero_time,
         state=state0,
@@ -572,110 +715,8 @@ def _initial_carry(run: _Run) -> _Carry:
         num_steps=jnp.asarray(0),
         samples=jnp.broadcast_to(state0, (n_samples, 4)),
         sampled=jnp.zeros((n_samples,), dtype=bool),
+        snatch=snatch,
     )
-
-
-# The snatch phase (`._snatch`): from full stretch to the first maximum of the
-# stretched lines' tension, in one segment, or two for a rocket that burns out in it.
-
-
-class _SnatchCarry(eqx.Module):
-    """What one snatch segment hands the next."""
-
-    time: FloatScalar
-    state: Float[Array, "4"]
-    burning: Array
-    done: Array
-    failed: Array
-    num_steps: IntScalar
-
-
-@dataclasses.dataclass(frozen=True)
-class _SnatchRun:
-    """The fixed parts of a snatch phase: the case, when the phase must end at the
-    latest (full stretch plus ``simulation.time_limit``), the rocket's burnout time,
-    what to save and the diffrax objects of every segment's solve."""
-
-    case: Case
-    end_time: FloatScalar
-    burnout_time: FloatScalar | float  # inf without a rocket
-    save_series: bool
-    solve: dict
-
-
-def _snatch_event(t, y, args, **kwargs):
-    """dT/dt: falls through zero at the first maximum of the lines' tension."""
-    return tension_rate(t, y, *args)
-
-
-def _snatch_save_point(t, y, args):
-    """What is saved at a snatch step: the state, T and dT/dt, and dy/dt."""
-    forces = snatch_forces(t, y, *args)
-    return y, forces.tension, tension_rate(t, y, *args), snatch_vector_field(t, y, args)
-
-
-def _snatch_solver_parts(settings, adjoint, save_series: bool) -> dict:
-    """`_solve_options` of the snatch phase's segments."""
-    from ._tracking import tsit5_for
-
-    return _solve_options(
-        snatch_vector_field,
-        _snatch_save_point,
-        _snatch_event,
-        tsit5_for(adjoint),
-        settings,
-        adjoint,
-        save_series,
-    )
-
-
-def _run_snatch_segment(
-    run: _SnatchRun, carry: _SnatchCarry, _
-) -> tuple[_SnatchCarry, Series | None]:
-    """Integrate the snatch phase from the carry's state to the tension's first
-    maximum, burnout or the phase's end time (``jax.lax.scan``'s step)."""
-    import diffrax
-
-    active = ~carry.done
-    end_time = jnp.where(
-        carry.burning, jnp.minimum(run.burnout_time, run.end_time), run.end_time
-    )
-    solution = diffrax.diffeqsolve(
-        t0=carry.time,
-        t1=jnp.where(active, jnp.maximum(end_time, carry.time), carry.time),
-        dt0=None,
-        y0=carry.state,
-        args=(run.case, carry.burning),
-        **run.solve,
-    )
-    ok = (solution.result == diffrax.RESULTS.successful) | (
-        solution.result == diffrax.RESULTS.event_occurred
-    )
-    proceed = active & ok
-    reached_end = proceed & ~solution.event_mask
-    burnout = reached_end & carry.burning & (run.burnout_time < run.end_time)
-    new = _SnatchCarry(
-        time=jnp.where(proceed, solution.ts[-1][-1], carry.time),
-        state=jnp.where(proceed, solution.ys[-1][0][-1], carry.state),
-        burning=carry.burning & ~burnout,
-        done=carry.done | (active & ~ok) | (proceed & ~burnout),
-        failed=carry.failed | (active & ~ok),
-        num_steps=carry.num_steps
-        + jnp.where(active, solution.stats["num_accepted_steps"], 0),
-    )
-    series = _series(*_segment_points(solution, proceed)) if run.save_series else None
-    return new, series
-
-
-class _SnatchEnd(eqx.Module):
-    """The snatch phase's results (NaN where the run did not reach full stretch)."""
-
-    load: FloatScalar
-    time: FloatScalar
-    strain: FloatScalar
-    failed: Array
-    num_steps: IntScalar
-    series: Series | None
 
 
 class _SnatchFields(TypedDict, total=False):
@@ -687,48 +728,23 @@ class _SnatchFields(TypedDict, total=False):
     snatch_series: Series | None
 
 
-def _snatch_phase(run: _Run, final: _Carry, adjoint) -> _SnatchEnd:
-    """The snatch phase after the deployment's end ``final``: run only where the
-    deployment reached full stretch and something is left to arrest (m_a > 0; a
-    zero arrested mass gives a zero load at full stretch)."""
+def _snatch_fields(
+    run: _Run, final: _Carry, snatch: _SnatchCarry, series: Series | None
+) -> _SnatchFields:
+    """The snatch phase's results from its end ``snatch`` (NaN where the run did
+    not reach full stretch; zero where nothing was left to arrest)."""
     case = run.case
     reached = final.status == Status.full_stretch
     something = arrested_mass(case, final.time) > 0
-    # With damping the tension jumps to c * rate at full stretch and may fall at once.
-    rising = tension_rate(final.time, final.state, case, final.burning) > 0
-    is_rocket = isinstance(case.system, Rocket)
-    snatch = _SnatchRun(
-        case=case,
-        end_time=final.time + case.simulation.time_limit,
-        burnout_time=run.burnout_time,
-        save_series=run.save_series,
-        solve=_snatch_solver_parts(case.simulation, adjoint, run.save_series),
-    )
-    carry0 = _SnatchCarry(
-        time=final.time,
-        state=final.state,
-        burning=final.burning,
-        done=~(reached & something & rising),
-        failed=jnp.asarray(False),
-        num_steps=jnp.asarray(0),
-    )
-    end, series = jax.lax.scan(
-        functools.partial(_run_snatch_segment, snatch),
-        carry0,
-        xs=None,
-        length=2 if is_rocket else 1,
-    )
-    forces = snatch_forces(end.time, end.state, case, end.burning)
+    forces = snatch_forces(snatch.time, snatch.state, case, snatch.burning)
     load = jnp.where(something, forces.tension, 0.0)
     strain = jnp.where(something, forces.strain, 0.0)
     nan = jnp.full_like(load, jnp.nan)
-    return _SnatchEnd(
-        load=jnp.where(reached, load, nan),
-        time=jnp.where(reached, end.time, nan),
-        strain=jnp.where(reached, strain, nan),
-        failed=end.failed,
-        num_steps=end.num_steps,
-        series=series,
+    return _SnatchFields(
+        snatch_load=jnp.where(reached, load, nan),
+        snatch_time=jnp.where(reached, snatch.time, nan),
+        max_strain=jnp.where(reached, strain, nan),
+        snatch_series=series,
     )
 
 
@@ -768,6 +784,9 @@ def simulate_case(
     is_rocket = isinstance(system, Rocket)
     n_sections = len(case.parachute.sections)
     save_steps = save_series or sample_times is not None
+    deployment_segments = n_sections + (1 if is_rocket else 0)  # one more at burnout
+    # The snatch phase: one segment, or two for a rocket that burns out in it.
+    snatch_segments = 0 if case.snatch is None else (2 if is_rocket else 1)
     run = _Run(
         case=case,
         dynamics=dynamics,
@@ -776,27 +795,29 @@ def simulate_case(
         save_steps=save_steps,
         burnout_time=system.burnout_time if isinstance(system, Rocket) else jnp.inf,
         n_sections=n_sections,
+        deployment_segments=deployment_segments,
+        snatch_segments=snatch_segments,
         solve=_solver_parts(case.simulation, adjoint, save_steps),
     )
     final, series = jax.lax.scan(
         functools.partial(_run_segment, run),
         _initial_carry(run),
-        xs=None,
-        length=n_sections + (1 if is_rocket else 0),  # one more at burnout
+        xs=jnp.arange(deployment_segments + snatch_segments),
     )
     status, num_steps = final.status, final.num_steps
     snatch: _SnatchFields = {}
-    if case.snatch is not None:
-        end = _snatch_phase(run, final, adjoint)
+    if final.snatch is not None:
+        snatch_series = None
+        if series is not None:
+            # The scan's rows: the deployment's segments, then the snatch phase's.
+            snatch_series = jax.tree.map(
+                lambda leaf: leaf[deployment_segments:], series
+            )
+            series = jax.tree.map(lambda leaf: leaf[:deployment_segments], series)
         # (mypy reads the Status items as str, as in _status_after)
-        status = Status.where(end.failed, Status.solver_failure, status)  # type: ignore[arg-type]
-        num_steps = num_steps + end.num_steps
-        snatch = _SnatchFields(
-            snatch_load=end.load,
-            snatch_time=end.time,
-            max_strain=end.strain,
-            snatch_series=end.series,
-        )
+        status = Status.where(final.snatch.failed, Status.solver_failure, status)  # type: ignore[arg-type]
+        num_steps = num_steps + final.snatch.num_steps
+        snatch = _snatch_fields(run, final, final.snatch, snatch_series)
     return DeploymentResult(
         status=status,
         deployment_time=final.time,

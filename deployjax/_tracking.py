@@ -15,6 +15,8 @@ section's end, a stall), and diffrax ends the solve there by interpolation, so i
 interval is closed afterwards with the state at the event (`close`).
 """
 
+from collections.abc import Callable
+
 import diffrax
 import equinox as eqx
 import jax.numpy as jnp
@@ -122,14 +124,16 @@ class _TrackerState(eqx.Module):
 class TrackingSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolver):
     """A diffrax solver that wraps another and tracks the minimum of T_V.
 
-    ``args`` of the solve must be ``(case, segment, dynamics)``, the arguments of
-    `tension_and_rate`. Read the result with
-    ``SaveAt(solver_state=True)`` and `close`.
+    ``tension(t, y, args)`` gives T_V and dT_V/dt from the solve's ``args``; by
+    default ``args`` are ``(case, segment, dynamics)``, the arguments of
+    `tension_and_rate`. Read the result with ``SaveAt(solver_state=True)`` and
+    `close`.
     """
 
     # (mypy reads diffrax's eqx.AbstractVar `solver` as a class variable, and its
     # eqx.AbstractClassVar `interpolation_cls` as one a property cannot implement.)
     solver: diffrax.AbstractSolver  # type: ignore[misc]
+    tension: Callable | None = eqx.field(static=True, default=None)
 
     @property
     def term_structure(self):
@@ -160,8 +164,13 @@ class TrackingSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolv
     def error_order(self, terms):
         return self.solver.error_order(terms)
 
+    def _tension(self, t, y, args):
+        if self.tension is None:
+            return tension_and_rate(t, y, *args)
+        return self.tension(t, y, args)
+
     def init(self, terms, t0, t1, y0, args):
-        tension, slope = tension_and_rate(t0, y0, *args)
+        tension, slope = self._tension(t0, y0, args)
         t0 = jnp.asarray(t0, dtype=jnp.result_type(tension))
         nothing = TensionMinimum(
             value=jnp.full_like(tension, jnp.inf),
@@ -186,7 +195,7 @@ class TrackingSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolv
         y1, y_error, dense_info, inner, result = self.solver.step(
             terms, t0, t1, y0, args, inner, made_jump
         )
-        tension1, slope1 = tension_and_rate(t1, y1, *args)
+        tension1, slope1 = self._tension(t1, y1, args)
         # The previous step is inside the solve (the solver went on from it).
         minimum = tracker.minimum.with_interval(
             tracker.start_time,
@@ -223,9 +232,11 @@ def tsit5_for(adjoint: diffrax.AbstractAdjoint) -> diffrax.Tsit5:
     return diffrax.Tsit5()
 
 
-def tracking_solver(adjoint: diffrax.AbstractAdjoint) -> TrackingSolver:
-    """`tsit5_for` ``adjoint``, wrapped in a `TrackingSolver`."""
-    return TrackingSolver(tsit5_for(adjoint))
+def tracking_solver(
+    adjoint: diffrax.AbstractAdjoint, tension: Callable | None = None
+) -> TrackingSolver:
+    """`tsit5_for` ``adjoint``, wrapped in a `TrackingSolver` of ``tension``."""
+    return TrackingSolver(tsit5_for(adjoint), tension)
 
 
 def close(solver_state, final_time, final_tension, final_slope) -> TensionMinimum:
