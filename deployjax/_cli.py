@@ -944,9 +944,34 @@ def _one_line_warning(command: str):
 _EXIT_INTERRUPTED = 130
 
 
+def _deliver_swallowed_interrupts(previous):
+    """An ``unraisablehook`` for the run of a command: a Ctrl-C that Python raised
+    inside a callback it cannot propagate from (JAX's garbage-collection callback)
+    is only reported as "Exception ignored", and the command would go on. Such an
+    interrupt is sent again a moment later, outside the callback, so that it
+    reaches `main` as the one-line interruption; anything else goes to
+    ``previous``."""
+    import signal
+    import threading
+
+    def hook(unraisable):
+        if unraisable.exc_type is not None and issubclass(
+            unraisable.exc_type, KeyboardInterrupt
+        ):
+            again = threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT))
+            again.daemon = True
+            again.start()
+            return
+        previous(unraisable)
+
+    return hook
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``deployjax`` console script."""
     command = "deployjax"
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _deliver_swallowed_interrupts(previous_hook)
     try:
         parser = _parser()
         args = parser.parse_args(argv)
@@ -973,6 +998,8 @@ def main(argv: list[str] | None = None) -> int:
     except _BadInput as error:
         print(f"{command}: error: {error}", file=sys.stderr)
         return _EXIT_BAD_INPUT
+    finally:
+        sys.unraisablehook = previous_hook
 
 
 if __name__ == "__main__":

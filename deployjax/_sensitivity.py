@@ -1,14 +1,12 @@
 """Derivatives of a deployment's results with respect to every case parameter."""
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ._case import Case
-from ._paths import get_parameter, parameter_paths, set_parameters
-from ._simulate import canonical_case, simulate_case
-from ._status import status_code
-from ._store import StoredFunction
+from ._paths import get_parameter, parameter_paths
+from ._tangent import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
+from ._tangent import ResultTangent
+from ._tangent import differentiable_outputs as differentiable_outputs
 
 #: Parameters whose derivatives are not reported: requirements, solver settings, the
 #: weight model and the optimizer's settings, which the simulation does not read.
@@ -22,18 +20,6 @@ _NOT_REPORTED = (
 )
 #: The results whose sensitivities are reported, in order.
 SENSITIVITY_OUTPUTS: tuple[str, ...] = ("deployment_time", "rate_at_end", "min_tension")
-#: Every differentiable scalar result `result_jacobian` returns.
-DIFFERENTIABLE_OUTPUTS: tuple[str, ...] = (
-    *SENSITIVITY_OUTPUTS,
-    "deployed_length",
-    "vehicle_velocity_at_end",
-)
-
-
-def differentiable_outputs(case: Case) -> tuple[str, ...]:
-    """`DIFFERENTIABLE_OUTPUTS`, and ``snatch_load`` when the case has a ``[snatch]``
-    table."""
-    return (*DIFFERENTIABLE_OUTPUTS, *_snatch_outputs(case))
 
 
 def sensitivity_outputs(case: Case) -> tuple[str, ...]:
@@ -53,28 +39,6 @@ def reported_paths(case: Case) -> tuple[str, ...]:
     return tuple(p for p in parameter_paths(case) if not p.startswith(_NOT_REPORTED))
 
 
-def _jacobian(case: Case, paths: tuple[str, ...]):
-    from ._simulate import FORWARD_MODE
-
-    def outputs(values):
-        designed = set_parameters(case, dict(zip(paths, values, strict=True)))
-        result = simulate_case(designed, save_series=False, adjoint=FORWARD_MODE)
-        out = jnp.stack(
-            [getattr(result, name) for name in differentiable_outputs(case)]
-        )
-        return out, (out, status_code(result.status))
-
-    values = jnp.stack([get_parameter(case, p) for p in paths])
-    jacobian, (out, status) = jax.jacfwd(outputs, has_aux=True)(values)
-    return out, jacobian, status
-
-
-#: Forward mode (one JVP per parameter, batched): for ~30 parameters and one
-#: simulation it traces and compiles several times faster than reverse mode through
-#: diffrax's checkpointed loop, and runs at about the same speed.
-_stored_jacobian = StoredFunction(_jacobian, name="deployjax.result_jacobian")
-
-
 def result_jacobian(
     case: Case, paths: tuple[str, ...] | None = None
 ) -> tuple[dict[str, float], dict[str, dict[str, float]], int]:
@@ -88,16 +52,15 @@ def result_jacobian(
     Returns:
         ``(values, jacobian, status)``: ``{output: value}``, ``{output: {path:
         d output / d parameter}}`` and the run's status code, by forward-mode
-        differentiation through the simulation (compiled once per case structure
-        and set of paths, and kept across processes, `._store`).
+        differentiation through the simulation, one direction per parameter
+        (`._tangent`: compiled once per case structure, shared with optimize's
+        design questions and kept across processes, `._store`).
     """
     if paths is None:
         paths = reported_paths(case)
-    paths = tuple(paths)
-    out, jacobian, status = jax.device_get(
-        _stored_jacobian(canonical_case(case), paths)
-    )
-    names = differentiable_outputs(case)
+    tangent = ResultTangent(case)
+    out, jacobian, status = tangent.jacobian(tangent.values, tuple(paths))
+    names = tangent.outputs
     values = {name: float(out[i]) for i, name in enumerate(names)}
     # A result that does not exist (the snatch load of a run short of full
     # stretch, NaN) has no derivatives either.
@@ -108,7 +71,7 @@ def result_jacobian(
         }
         for i, name in enumerate(names)
     }
-    return values, by_path, int(np.asarray(status))
+    return values, by_path, status
 
 
 def sensitivities(case: Case) -> dict[str, dict[str, float]]:

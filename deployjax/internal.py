@@ -23,11 +23,12 @@ from ._schema import SECTION_KEYS as SECTION_KEYS
 from ._schema import TABLES as TABLES
 from ._schema import TOP_LEVEL_KEYS as TOP_LEVEL_KEYS
 from ._sensitivity import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
-from ._sensitivity import _stored_jacobian as stored_jacobian
 from ._sensitivity import reported_paths as reported_paths
 from ._sensitivity import result_jacobian as result_jacobian
 from ._simulate import _simulate_jit as simulate_jit
 from ._systems import DEFAULT_DROGUE_STROKE as DEFAULT_DROGUE_STROKE
+from ._tangent import ResultTangent as ResultTangent
+from ._tangent import _result_tangent as result_tangent
 from ._types import BoolScalar as BoolScalar
 from ._types import IntScalar as IntScalar
 from ._types import State as State
@@ -41,6 +42,6 @@ from ._weights import main_pack_weight as main_pack_weight
 __all__ = [
     "cli_parser",
     "simulate_jit",
-    "stored_jacobian",
+    "result_tangent",
     "write_outputs",
 ]

@@ -1,18 +1,25 @@
-"""The one compiled program behind every deterministic design question: a case's
-objective and constraint margins, and their derivative along one direction in
-parameter space (forward mode, one tangent).
+"""Every deterministic design question's evaluation: a case's objective and
+constraint margins, and their derivative along one direction in parameter space
+(forward mode, one tangent).
 
 `optimize.minimum_design` (root finding on a margin, then the sensitivities by
 the implicit function theorem) and `optimize.optimize_design` (the objective,
-the margins and their gradients in the optimizer's coordinates) both call it, for
-the case without its study settings: a process that asks both, or asks for several
-systems' designs of one case structure, compiles one program per structure, not one
-per question. A Jacobian is one call per direction: one tangent traces and compiles
-in about half the time of ``jax.jacfwd``'s batch of them (which vmaps the solver's
-loops), and a minimum design needs the full Jacobian once, at its answer.
+the margins and their gradients in the optimizer's coordinates) both call it. The
+simulation and its derivative are deployjax's own program for that
+(`deployjax.internal.ResultTangent`), the one ``deployjax sensitivities`` uses too;
+the objective and the margins, algebra on the case and the run's results, are a
+small program of their own, given the results' tangent (the chain rule). A process
+that asks several questions of one case structure (several systems' designs,
+sensitivities and then a minimum design) compiles the simulation once, and the store
+keeps it for the next process. A Jacobian is one call per direction: one tangent
+traces and compiles in about two thirds of the time of ``jax.jacfwd``'s batch of
+them (which vmaps the solver's loops), and a minimum design needs the full Jacobian
+once, at its answer.
 """
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -20,13 +27,11 @@ import numpy as np
 
 from deployjax import (
     Case,
-    canonical_case,
-    parameter_paths,
     set_parameters,
-    simulate_case,
-    status_code,
+    status_from_code,
     stored_jit,
 )
+from deployjax.internal import ResultTangent, result_tangent
 
 from ._constraints import constraints_of, margins_from_result
 from ._objective import objective
@@ -38,35 +43,27 @@ def outputs_of(case: Case) -> tuple[str, ...]:
     return ("objective", *constraints_of(case))
 
 
-@stored_jit(name="optimize.evaluate")
-def _evaluate(values, direction, case: Case, paths: tuple[str, ...]):
-    """(objective and margins, their derivative along ``direction``, the run's
-    status code, min T_V and deployment time) with the parameters ``paths`` set to
-    ``values``."""
-    from deployjax import FORWARD_MODE
+@stored_jit(name="optimize.margins")
+def _margins(values, direction, results, result_tangent, status, case, paths, names):
+    """(objective and margins, their derivative along ``direction``) with the
+    parameters ``paths`` set to ``values``, from the run's results ``names``
+    (``results``) and their derivative along ``direction``."""
 
-    def outputs(values):
+    def outputs(values, results):
         designed = set_parameters(case, dict(zip(paths, values, strict=True)))
-        result = simulate_case(designed, save_series=False, adjoint=FORWARD_MODE)
-        margins = margins_from_result(designed, result)
-        out = jnp.stack(
+        result = SimpleNamespace(
+            status=status_from_code(status), **dict(zip(names, results, strict=True))
+        )
+        margins = margins_from_result(designed, result)  # type: ignore[arg-type]
+        return jnp.stack(
             [objective(designed), *(margins[c] for c in constraints_of(designed))]
         )
-        nominal = {
-            "status": status_code(result.status),
-            "min_tension": result.min_tension,
-            "deployment_time": result.deployment_time,
-        }
-        if result.snatch_load is not None:
-            nominal["snatch_load"] = result.snatch_load
-        return out, nominal
 
-    out, tangent, nominal = jax.jvp(outputs, (values,), (direction,), has_aux=True)
-    return out, tangent, nominal
+    return jax.jvp(outputs, (values, results), (direction, result_tangent))
 
 
 class Evaluator:
-    """The program for one case (host side).
+    """The programs for one case (host side).
 
     Attributes:
         case: the case compiled for: without its study settings, canonical.
@@ -77,43 +74,45 @@ class Evaluator:
     """
 
     def __init__(self, case: Case):
-        self.case = canonical_case(case.without_study_settings())
+        self.simulation = ResultTangent(case)
+        self.case = self.simulation.case
+        self.paths = self.simulation.paths
+        self.values = self.simulation.values
         self.constraints = constraints_of(self.case)
         self.outputs = outputs_of(self.case)
-        parameters = parameter_paths(self.case)
-        self.paths = tuple(parameters)
-        self.values = np.array([float(v) for v in parameters.values()])
-        self._index = {p: i for i, p in enumerate(self.paths)}
 
     def index(self, path: str) -> int:
         """The position of ``path`` in `paths`."""
-        return self._index[path]
+        return self.simulation.index(path)
 
     def with_values(self, design: dict[str, float]) -> np.ndarray:
         """`values` with the parameters of ``design`` replaced."""
-        values = self.values.copy()
-        for path, value in design.items():
-            values[self._index[path]] = value
-        return values
+        return self.simulation.with_values(design)
 
     def __call__(self, values: np.ndarray, direction: np.ndarray):
         """(`outputs`, their derivative along ``direction``, ``{"status",
         "min_tension", "deployment_time"}`` and ``"snatch_load"`` with a
         ``[snatch]`` table) as host arrays."""
-        out, tangent, nominal = jax.device_get(
-            _evaluate(
-                jnp.asarray(values, float),
-                jnp.asarray(direction, float),
-                self.case,
-                self.paths,
-            )
+        point = jnp.asarray(values, float)
+        along = jnp.asarray(direction, float)
+        names = self.simulation.outputs
+        results, tangent, status = result_tangent(point, along, self.case, self.paths)
+        out, out_tangent = _margins(
+            point, along, results, tangent, status, self.case, self.paths, names
         )
-        return np.asarray(out), np.asarray(tangent), nominal
+        out, out_tangent, results, status = jax.device_get(
+            (out, out_tangent, results, status)
+        )
+        nominal = {"status": np.asarray(status)}
+        for name in ("min_tension", "deployment_time", "snatch_load"):
+            if name in names:
+                nominal[name] = np.asarray(results[names.index(name)])
+        return np.asarray(out), np.asarray(out_tangent), nominal
 
     def along(self, values: np.ndarray, path: str, scale: float = 1.0):
         """`__call__` along one parameter (times ``scale``)."""
         direction = np.zeros(len(self.paths))
-        direction[self._index[path]] = scale
+        direction[self.index(path)] = scale
         return self(values, direction)
 
     def jacobian(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -128,6 +127,4 @@ class Evaluator:
     def precompile(self) -> None:
         """Trace the program now and compile it in a background thread
         (`deployjax.StoredFunction.precompile`), unless it is in the store."""
-        _evaluate.precompile(
-            jnp.asarray(self.values), jnp.zeros(len(self.paths)), self.case, self.paths
-        )
+        self.simulation.precompile()

@@ -316,6 +316,34 @@ def test_ctrl_c_exits_130_with_one_line_and_no_partial_output(tmp_path):
     assert out == "" and list(tmp_path.iterdir()) == []
 
 
+def test_an_interrupt_swallowed_by_a_callback_is_delivered_again():
+    # A Ctrl-C that lands inside JAX's garbage-collection callback is only
+    # "Exception ignored" by Python (seen in the test above: the run went on). The
+    # command's unraisable hook sends it again, outside the callback; other
+    # unraisable exceptions still go to the previous hook.
+    program = """
+import signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)
+from types import SimpleNamespace
+from deployjax._cli import _deliver_swallowed_interrupts
+seen = []
+hook = _deliver_swallowed_interrupts(seen.append)
+other = SimpleNamespace(exc_type=ValueError, exc_value=ValueError("x"))
+hook(other)
+assert seen == [other]
+hook(SimpleNamespace(exc_type=KeyboardInterrupt, exc_value=KeyboardInterrupt()))
+try:
+    time.sleep(30)
+except KeyboardInterrupt:
+    print("delivered")
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", program], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "delivered"
+
+
 def test_an_interrupted_write_leaves_no_partial_file(tmp_path):
     # Outputs are written under a temporary name and moved into place when
     # complete: a write interrupted half-way (Ctrl-C, or a failure) leaves nothing.

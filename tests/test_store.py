@@ -15,9 +15,8 @@ import numpy as np
 
 import deployjax as dj
 from deployjax import canonical_case
-from deployjax.internal import reported_paths
+from deployjax.internal import ResultTangent, result_tangent
 from deployjax.internal import simulate_jit as _simulate_jit
-from deployjax.internal import stored_jacobian as _stored_jacobian
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,16 +30,18 @@ def _leaves_equal(a, b) -> bool:
 
 
 def test_stored_results_equal_the_plain_jit():
-    # The rocket: the most segments (burnout) and the widest Jacobian.
+    # The rocket: the most segments (burnout) and the most parameters.
     case = canonical_case(dj.default_case(system="rocket"))
     stored = _simulate_jit(case, save_series=True)
     plain = _simulate_jit.plain(case, save_series=True)
     assert _leaves_equal(stored, plain)
     assert stored.status == plain.status  # the enumeration survives the store
-    paths = reported_paths(case)
-    assert _leaves_equal(
-        _stored_jacobian(case, paths), _stored_jacobian.plain(case, paths)
-    )
+    tangent = ResultTangent(case)
+    direction = np.zeros(len(tangent.paths))
+    direction[tangent.index("rocket.total_impulse")] = 1.0
+    values, direction = jnp.asarray(tangent.values), jnp.asarray(direction)
+    arguments = (values, direction, tangent.case, tangent.paths)
+    assert _leaves_equal(result_tangent(*arguments), result_tangent.plain(*arguments))
 
 
 def test_inside_a_transformation_the_plain_jit_is_used():
