@@ -289,6 +289,35 @@ class StoredFunction:
             return self._traced(args, kwargs)
         return program(leaves)
 
+    def bind(self, count: int, *args) -> Callable | None:
+        """The program for these arguments as a function of new values of the
+        first ``count`` of them (each one array, of the same shape and dtype), the
+        others fixed: ``bind(2, a, b, case)(a2, b2)`` is ``self(a2, b2, case)``
+        without finding the program again (about 3.7 ms a call on a 2-core CPU:
+        partitioning, flattening and hashing the arguments), for the many calls
+        of a root finding or an optimizer. None when the store cannot be used for
+        these arguments (call the function itself then)."""
+        if not all(eqx.is_array(args[i]) for i in range(count)):
+            return None  # the first arguments are not one array each
+        found = self._find(args, {}, background=False)
+        if found is None:
+            return None
+        key, leaves = found
+        if not all(leaves[i] is args[i] for i in range(count)):
+            return None
+        program = self._programs[key]
+        if isinstance(program, _Pending):
+            program = self._programs[key] = program.future.result()
+        if program is None:
+            return None
+        fixed = leaves[count:]
+        run = program
+
+        def call(*first):
+            return run([*first, *fixed])
+
+        return call
+
     def precompile(self, *args, wait: bool = False, **kwargs) -> bool:
         """Get the program for these arguments ready without calling it: load it
         from the store, or trace it now and compile it in a background thread (a

@@ -12,6 +12,8 @@ takes about 2 ms on a CPU.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -74,6 +76,9 @@ class ResultTangent:
         self.paths = tuple(parameters)
         self.values = np.array([float(v) for v in parameters.values()])
         self._index = {p: i for i, p in enumerate(self.paths)}
+        # The program bound to the case (`StoredFunction.bind`), once found.
+        self._bound: Callable | None = None
+        self._bindable = True
 
     def index(self, path: str) -> int:
         """The position of ``path`` in `paths`."""
@@ -88,17 +93,24 @@ class ResultTangent:
             values[self.index(path)] = value
         return values
 
+    def on_device(self, values, direction):
+        """(`outputs`, their derivative along ``direction``, the status code) as
+        device arrays. The first call finds the program; the next ones reuse it."""
+        values = jnp.asarray(values, float)
+        direction = jnp.asarray(direction, float)
+        if self._bound is None and self._bindable:
+            self._bound = _result_tangent.bind(
+                2, values, direction, self.case, self.paths
+            )
+            self._bindable = self._bound is not None
+        if self._bound is not None:
+            return self._bound(values, direction)
+        return _result_tangent(values, direction, self.case, self.paths)
+
     def __call__(self, values: np.ndarray, direction: np.ndarray):
         """(`outputs`, their derivative along ``direction``, the status code) as host
         arrays."""
-        out, tangent, status = jax.device_get(
-            _result_tangent(
-                jnp.asarray(values, float),
-                jnp.asarray(direction, float),
-                self.case,
-                self.paths,
-            )
-        )
+        out, tangent, status = jax.device_get(self.on_device(values, direction))
         return np.asarray(out), np.asarray(tangent), int(np.asarray(status))
 
     def along(self, values: np.ndarray, path: str, scale: float = 1.0):

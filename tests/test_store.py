@@ -42,6 +42,14 @@ def test_stored_results_equal_the_plain_jit():
     values, direction = jnp.asarray(tangent.values), jnp.asarray(direction)
     arguments = (values, direction, tangent.case, tangent.paths)
     assert _leaves_equal(result_tangent(*arguments), result_tangent.plain(*arguments))
+    # Bound to the case, the program gives the call's results for other values
+    # and directions (the evaluators' many calls reuse it so).
+    bound = result_tangent.bind(2, *arguments)
+    assert bound is not None
+    other = (values * 1.01, direction[::-1])
+    assert _leaves_equal(
+        bound(*other), result_tangent(*other, tangent.case, tangent.paths)
+    )
 
 
 def test_inside_a_transformation_the_plain_jit_is_used():
@@ -61,6 +69,10 @@ def test_values_share_a_program_and_structures_do_not():
     double(jnp.arange(3.0), 3.0)  # another static argument
     assert len(double._programs) == 3
     assert float(double(jnp.arange(3.0), 3.0)["y"][2]) == 6.0
+    # bind: new values of the leading arrays, the rest fixed; None where the
+    # leading arguments are not one array each.
+    assert float(double.bind(1, jnp.arange(3.0), 3.0)(jnp.ones(3))["y"][0]) == 3.0
+    assert double.bind(1, {"x": jnp.arange(3.0)}, 3.0) is None
 
 
 _CHILD = """
