@@ -49,7 +49,7 @@ import jax
 
 from . import _cache
 
-__all__ = ["StoredFunction", "store_statistics", "stored_jit"]
+__all__ = ["BoundCalls", "StoredFunction", "store_statistics", "stored_jit"]
 
 #: Version of the file layout (part of every key).
 _FORMAT = 3
@@ -262,6 +262,27 @@ def _background():
 
         _executor = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1))
     return _executor
+
+
+class BoundCalls:
+    """Calls of a stored function with its trailing arguments ``fixed``: the first
+    call finds its program and binds it (`StoredFunction.bind`), the next ones
+    reuse it; where it cannot be bound, every call goes through the function. The
+    leading arguments must keep the shapes and dtypes of the first call."""
+
+    def __init__(self, function: StoredFunction, *fixed):
+        self.function = function
+        self.fixed = fixed
+        self._program: Callable | None = None
+        self._bindable = True
+
+    def __call__(self, *first):
+        if self._program is None and self._bindable:
+            self._program = self.function.bind(len(first), *first, *self.fixed)
+            self._bindable = self._program is not None
+        if self._program is not None:
+            return self._program(*first)
+        return self.function(*first, *self.fixed)
 
 
 class StoredFunction:

@@ -12,8 +12,6 @@ takes about 2 ms on a CPU.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -22,7 +20,7 @@ from ._case import Case
 from ._paths import parameter_paths, set_parameters
 from ._simulate import canonical_case, simulate_case
 from ._status import status_code
-from ._store import stored_jit
+from ._store import BoundCalls, stored_jit
 
 #: Every differentiable scalar result of a run, in the order `result_tangent`
 #: returns them (``snatch_load`` follows with a ``[snatch]`` table).
@@ -76,9 +74,7 @@ class ResultTangent:
         self.paths = tuple(parameters)
         self.values = np.array([float(v) for v in parameters.values()])
         self._index = {p: i for i, p in enumerate(self.paths)}
-        # The program bound to the case (`StoredFunction.bind`), once found.
-        self._bound: Callable | None = None
-        self._bindable = True
+        self._program = BoundCalls(_result_tangent, self.case, self.paths)
 
     def index(self, path: str) -> int:
         """The position of ``path`` in `paths`."""
@@ -96,16 +92,7 @@ class ResultTangent:
     def on_device(self, values, direction):
         """(`outputs`, their derivative along ``direction``, the status code) as
         device arrays. The first call finds the program; the next ones reuse it."""
-        values = jnp.asarray(values, float)
-        direction = jnp.asarray(direction, float)
-        if self._bound is None and self._bindable:
-            self._bound = _result_tangent.bind(
-                2, values, direction, self.case, self.paths
-            )
-            self._bindable = self._bound is not None
-        if self._bound is not None:
-            return self._bound(values, direction)
-        return _result_tangent(values, direction, self.case, self.paths)
+        return self._program(jnp.asarray(values, float), jnp.asarray(direction, float))
 
     def __call__(self, values: np.ndarray, direction: np.ndarray):
         """(`outputs`, their derivative along ``direction``, the status code) as host

@@ -19,7 +19,6 @@ once, at its answer.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from types import SimpleNamespace
 
 import jax
@@ -32,7 +31,7 @@ from deployjax import (
     status_from_code,
     stored_jit,
 )
-from deployjax.internal import ResultTangent
+from deployjax.internal import BoundCalls, ResultTangent
 
 from ._constraints import constraints_of, margins_from_result
 from ._objective import objective
@@ -81,9 +80,9 @@ class Evaluator:
         self.values = self.simulation.values
         self.constraints = constraints_of(self.case)
         self.outputs = outputs_of(self.case)
-        # The margins' program bound to the case, once found.
-        self._margins: Callable | None = None
-        self._bindable = True
+        self._margins = BoundCalls(
+            _margins, self.case, self.paths, self.simulation.outputs
+        )
 
     def index(self, path: str) -> int:
         """The position of ``path`` in `paths`."""
@@ -101,14 +100,7 @@ class Evaluator:
         along = jnp.asarray(direction, float)
         names = self.simulation.outputs
         results, tangent, status = self.simulation.on_device(point, along)
-        arguments = (point, along, results, tangent, status)
-        if self._margins is None and self._bindable:
-            self._margins = _margins.bind(5, *arguments, self.case, self.paths, names)
-            self._bindable = self._margins is not None
-        if self._margins is not None:
-            out, out_tangent = self._margins(*arguments)
-        else:
-            out, out_tangent = _margins(*arguments, self.case, self.paths, names)
+        out, out_tangent = self._margins(point, along, results, tangent, status)
         out, out_tangent, results, status = jax.device_get(
             (out, out_tangent, results, status)
         )
