@@ -270,20 +270,32 @@ def tension_curvature(
     segment: Segment,
     dynamics: AbstractDynamics | None = None,
 ) -> tuple[FloatScalar, FloatScalar, FloatScalar]:
-    """T_V, dT_V/dt and d^2T_V/dt^2 along the trajectory (N, N/s, N/s^2)."""
+    """T_V, dT_V/dt and d^2T_V/dt^2 along the trajectory (N, N/s, N/s^2).
+
+    d^2T_V/dt^2 is the central difference of dT_V/dt over ``t +- h`` along the
+    straight line through the state in the direction of its rates (the trajectory to
+    second order in h), with ``h = 1e-6 (1 + |t|)`` s: the error is of relative order
+    ``(h / tau)^2`` for a tension that changes on a time scale ``tau``, plus a
+    rounding error of order ``1e-15 tau / h``: 1e-14 to 4e-10 of the exact nested
+    derivative on the default case's three systems (tests/test_simulate.py). In the
+    polish of a minimum, ``T - T'^2 / (2 T'')``, that error is multiplied by the
+    square of the small T': against the nested derivative, an interior minimum moved
+    by 3e-16 and its derivatives by 5e-15 (relative). The three points are evaluated
+    as one batch: a compiled program spends a third fewer operations on it than on
+    the exact nested derivative.
+    """
     dynamics = FlightDynamics() if dynamics is None else dynamics
-
-    def rate_of_tension(t, y):
-        return tension_and_rate(t, y, case, segment, dynamics)[1]
-
     time = jnp.asarray(time, dtype=float)
-    tension, rate = tension_and_rate(time, state, case, segment, dynamics)
-    _, curvature = jax.jvp(
-        rate_of_tension,
-        (time, state),
-        (jnp.ones_like(time), vector_field(time, state, (case, segment, dynamics))),
-    )
-    return tension, rate, curvature
+    rates = vector_field(time, state, (case, segment, dynamics))
+    # A step that is exact in floating point, (t + h) - t, so that the times and the
+    # states move by the same h.
+    step = (time + 1e-6 * (1.0 + jnp.abs(time))) - time
+    times = jnp.stack([time, time + step, time - step])
+    states = jnp.stack([state, state + step * rates, state - step * rates])
+    tensions, slopes = jax.vmap(
+        lambda t, y: tension_and_rate(t, y, case, segment, dynamics)
+    )(times, states)
+    return tensions[0], slopes[0], (slopes[1] - slopes[2]) / (2.0 * step)
 
 
 def unfurled_mass_to(parachute: Parachute, distance: Float[Array, "..."]) -> Array:

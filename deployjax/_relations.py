@@ -15,11 +15,12 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from ._constants import STANDARD_GRAVITY
-from ._types import BoolScalar, FloatScalar, FloatScalarLike
+from ._types import Array, BoolScalar, FloatScalar, FloatScalarLike
 
-# The `type: ignore` comments below: mypy types arithmetic on FloatScalarLike arguments
-# as that of any ArrayLike (Python numbers, complex ones included), not as the real
-# scalars (arrays, under jit) they are.
+# Every public function turns its arguments into arrays first (`_arrays`): arithmetic
+# on FloatScalarLike (a union of Python numbers and every array-like) would be typed
+# as that of any ArrayLike, complex numbers included, and checking it costs mypy tens
+# of seconds per expression.
 
 __all__ = [
     "EjectionBalance",
@@ -30,6 +31,11 @@ __all__ = [
     "mortar_reaction_load",
     "rocket_weight",
 ]
+
+
+def _arrays(*values: FloatScalarLike) -> tuple[Array, ...]:
+    """The arguments as JAX arrays (no copy for arrays, tracers stay tracers)."""
+    return tuple(jnp.asarray(value) for value in values)
 
 
 def _safe_sqrt(value, ok):
@@ -60,7 +66,8 @@ def mortar_reaction_load(
         ejection_velocity: ejection velocity (Delta v)_G (m/s).
         stroke: mortar stroke L (m), > 0.
     """
-    return 0.5 * pack_mass * ejection_velocity**2 / stroke  # type: ignore[return-value]
+    pack_mass, ejection_velocity, stroke = _arrays(pack_mass, ejection_velocity, stroke)
+    return 0.5 * pack_mass * ejection_velocity**2 / stroke
 
 
 # --------------------------------------------------------------------------------------
@@ -79,6 +86,23 @@ def _ground_bracket(
 ):
     """{(Delta v)_G^2 + 2 [(p_inf)_G - (p_inf)_F] A_M L / (m_p)_G} of eq. (10)
     (m^2/s^2): twice the mortar's flight energy (D2) per unit ground pack mass."""
+    (
+        ground_pack_weight,
+        ground_velocity,
+        ground_pressure,
+        flight_pressure,
+        bore_area,
+        stroke,
+        gravity,
+    ) = _arrays(
+        ground_pack_weight,
+        ground_velocity,
+        ground_pressure,
+        flight_pressure,
+        bore_area,
+        stroke,
+        gravity,
+    )
     ground_pack_mass = ground_pack_weight / gravity
     return (
         ground_velocity**2
@@ -169,6 +193,9 @@ def flight_ejection_velocity(
         gravity: the g that turns (W_p)_G into (m_p)_G (m/s^2); all the weights are
             at this g (default: standard gravity, the report's Earth weights).
     """
+    ground_pack_weight, flight_pack_weight, vehicle_weight = _arrays(
+        ground_pack_weight, flight_pack_weight, vehicle_weight
+    )
     bracket = _ground_bracket(
         ground_pack_weight,
         ground_velocity,
@@ -266,12 +293,35 @@ def flight_ejection_balance(
             ejection (m/s).
         gravity: as for `flight_ejection_velocity` (m/s^2).
     """
+    (
+        ground_pack_weight,
+        flight_pack_weight,
+        vehicle_weight,
+        ground_velocity,
+        ground_pressure,
+        flight_pressure,
+        bore_area,
+        stroke,
+        initial_velocity,
+        gravity,
+    ) = _arrays(
+        ground_pack_weight,
+        flight_pack_weight,
+        vehicle_weight,
+        ground_velocity,
+        ground_pressure,
+        flight_pressure,
+        bore_area,
+        stroke,
+        initial_velocity,
+        gravity,
+    )
     ground_pack_mass = ground_pack_weight / gravity
     pack_mass = flight_pack_weight / gravity
     vehicle_mass = vehicle_weight / gravity
     ground_energy = 0.5 * ground_pack_mass * ground_velocity**2  # (D3)
-    energy = ground_energy + (ground_pressure - flight_pressure) * bore_area * stroke  # type: ignore[operator]
-    feasible = energy > 0.0  # type: ignore[operator]  # (D2) above
+    energy = ground_energy + (ground_pressure - flight_pressure) * bore_area * stroke
+    feasible = energy > 0.0  # (D2) above
     mass_ratio = pack_mass / vehicle_mass
     # (D4) with (D5), in velocity changes u = v - (v_v)_o; the rearward root.
     pack_change = -_safe_sqrt(2.0 * energy / (pack_mass * (1.0 + mass_ratio)), feasible)
@@ -279,8 +329,8 @@ def flight_ejection_balance(
     return EjectionBalance(
         pack_velocity=initial_velocity + pack_change,
         vehicle_velocity=initial_velocity + vehicle_change,
-        energy=energy,  # type: ignore[arg-type]
-        feasible=feasible,  # type: ignore[arg-type]
+        energy=energy,
+        feasible=feasible,
     )
 
 
@@ -301,7 +351,8 @@ def drogue_weight(
         drag_area: drogue drag area (C_D A)_d (m^2), >= 0.
         dynamic_pressure: free-stream dynamic pressure q_inf (Pa).
     """
-    return 0.12 * drag_area + 0.28e-3 * dynamic_pressure * drag_area**1.5  # type: ignore[return-value]
+    drag_area, dynamic_pressure = _arrays(drag_area, dynamic_pressure)
+    return 0.12 * drag_area + 0.28e-3 * dynamic_pressure * drag_area**1.5
 
 
 def rocket_weight(
@@ -319,4 +370,7 @@ def rocket_weight(
         specific_impulse: I_S (s).
         mass_fraction: zeta, propellant mass over initial rocket mass, in (0, 1].
     """
-    return total_impulse / (mass_fraction * specific_impulse)  # type: ignore[return-value]
+    total_impulse, specific_impulse, mass_fraction = _arrays(
+        total_impulse, specific_impulse, mass_fraction
+    )
+    return total_impulse / (mass_fraction * specific_impulse)

@@ -1,5 +1,7 @@
 """The packed parachute's resistance to unfurling, eq. (8) and appendix B."""
 
+import jax.numpy as jnp
+
 from ._types import FloatScalar, FloatScalarLike
 
 
@@ -23,6 +25,11 @@ def unfurling_resistance(
         friction: F_fr (N).
         pressure_parameter: K (s/m).
     """
+    # Arrays first: mypy types arithmetic on FloatScalarLike as that of any ArrayLike
+    # (complex numbers included), and checking this line took it 20 s.
+    rate, ambient_pressure, bag_area, friction, pressure_parameter = (
+        jnp.asarray(value)
+        for value in (rate, ambient_pressure, bag_area, friction, pressure_parameter)
+    )
     k_rate = pressure_parameter * rate
-    # (mypy types this arithmetic as that of any ArrayLike: see ._relations.)
-    return friction + ambient_pressure * bag_area * k_rate / (1.0 + k_rate)  # type: ignore[return-value]
+    return friction + ambient_pressure * bag_area * k_rate / (1.0 + k_rate)

@@ -261,18 +261,27 @@ def _runge_kutta(state, t0, t1, args, substeps: int = 4):
 
     Used inside one accepted solver step (to reach the time of a tension minimum),
     where the local error ``(t1 - t0)^5 / substeps^4`` is far below the solver's.
+    One loop over the stages, so that a compiled program holds one copy of the
+    vector field, not four; the arithmetic is that of the textbook form, operation
+    for operation.
     """
     step = (t1 - t0) / substeps
+    nodes = jnp.array([0.0, 0.5, 0.5, 1.0])  # stage times, in steps
+    weights = jnp.array([1.0, 2.0, 2.0, 1.0])  # (k1 + 2 k2 + 2 k3 + k4) / 6
 
-    def body(i, y):
-        t = t0 + i * step
-        k1 = vector_field(t, y, args)
-        k2 = vector_field(t + step / 2, y + step / 2 * k1, args)
-        k3 = vector_field(t + step / 2, y + step / 2 * k2, args)
-        k4 = vector_field(t + step, y + step * k3, args)
-        return y + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    def stage(j, carry):
+        y, k, total = carry
+        i = j % 4
+        offset = nodes[i] * step
+        k = vector_field(
+            t0 + (j // 4) * step + offset, jnp.where(i == 0, y, y + offset * k), args
+        )
+        total = jnp.where(i == 0, k, total + weights[i] * k)
+        y = jnp.where(i == 3, y + step / 6 * total, y)
+        return y, k, total
 
-    return jax.lax.fori_loop(0, substeps, body, state)
+    zeros = jnp.zeros_like(state)
+    return jax.lax.fori_loop(0, 4 * substeps, stage, (state, zeros, zeros))[0]
 
 
 def _refine_minimum(args, minimum: "TensionMinimum"):

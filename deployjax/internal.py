@@ -11,6 +11,7 @@ from ._distributed import local_environments as local_environments
 from ._distributed import run_local_processes as run_local_processes
 from ._dynamics import segment_at as segment_at
 from ._dynamics import tension_and_rate as tension_and_rate
+from ._dynamics import tension_curvature as tension_curvature
 from ._dynamics import unfurled_mass_to as unfurled_mass_to
 from ._dynamics import vector_field as vector_field
 from ._measurements import MeasurementError as MeasurementError

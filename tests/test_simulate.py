@@ -328,6 +328,61 @@ def test_changing_a_value_does_not_recompile(default_dict):
     assert compiled() == before
 
 
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_tension_curvature_is_the_second_derivative_along_the_trajectory(
+    default_dict, system
+):
+    # The polish of an interior minimum takes d^2T_V/dt^2 from a central difference
+    # of dT_V/dt (deployjax/_dynamics.py); here it is checked against the exact
+    # second derivative along the flow, a nested jax.jvp written in the test, at
+    # states across both sections and (rocket) both sides of burnout. Measured:
+    # 1e-14 to 3.6e-10 relative.
+    from deployjax.internal import (
+        segment_at,
+        tension_and_rate,
+        tension_curvature,
+        vector_field,
+    )
+
+    case = canonical_case(case_from_dict(default_dict, system=system))
+    dynamics = deployjax.FlightDynamics()
+    lengths = [float(s.length) for s in case.parachute.sections]
+
+    def exact(time, state, segment):
+        def rate(t, y):
+            return tension_and_rate(t, y, case, segment, dynamics)[1]
+
+        field = vector_field(time, state, (case, segment, dynamics))
+        return jax.jvp(rate, (time, state), (jnp.ones_like(time), field))[1]
+
+    both = jax.jit(
+        lambda t, y, segment: (
+            tension_curvature(t, y, case, segment, dynamics),
+            exact(t, y, segment),
+        )
+    )
+    checked = 0
+    for time, x, rate in ((0.05, 2.0, 40.0), (0.6, 20.0, 30.0), (1.4, 35.0, 20.0)):
+        section = int(x > lengths[0])
+        for burning in (True, False) if system == "rocket" else (False,):
+            segment = segment_at(case, section, burning)
+            state = jnp.array([x, rate, 440.0, float(case.flight.altitude)])
+            (tension, slope, curvature), expected = both(
+                jnp.asarray(time), state, segment
+            )
+            assert np.isfinite(float(expected)) and abs(float(expected)) > 0
+            assert abs(float(curvature) - float(expected)) <= 1e-8 * abs(
+                float(expected)
+            ), (time, burning, float(curvature), float(expected))
+            reference_tension, reference_slope = tension_and_rate(
+                time, state, case, segment, dynamics
+            )
+            np.testing.assert_allclose(tension, reference_tension, rtol=1e-14)
+            np.testing.assert_allclose(slope, reference_slope, rtol=1e-12)
+            checked += 1
+    assert checked == (6 if system == "rocket" else 3)
+
+
 def test_interior_minimum_of_tension(default_dict):
     # A short, high-friction riser, then the canopy, drogue: T_V falls then rises
     # again while the canopy unfurls, so its minimum is inside a segment, where the
