@@ -884,16 +884,36 @@ def simulate(
     [`simulate_case`][deployjax.simulate_case]).
 
     Compiled once per case structure (number of sections, system, atmosphere model,
-    solver settings) and reused for any parameter values. Under ``jax.vmap`` or
+    solver settings) and reused for any parameter values; ``sample_times`` are padded
+    to `padded_length` (the last time repeated) and the samples cut back, so that
+    requests of different lengths share a program. Under ``jax.vmap`` or
     ``jax.grad`` call [`simulate_case`][deployjax.simulate_case] (or this function)
     inside your own transformation.
     """
-    if sample_times is not None:
-        sample_times = jnp.asarray(sample_times, dtype=float)
-    return _simulate_jit(
+    run = functools.partial(
+        _simulate_jit,
         canonical_case(case),
         save_series=save_series,
         dynamics=dynamics,
-        sample_times=sample_times,
         adjoint=adjoint,
     )
+    if sample_times is None:
+        return run(sample_times=None)
+    sample_times = jnp.asarray(sample_times, dtype=float)
+    count = sample_times.shape[0]
+    if count == 0:
+        return run(sample_times=sample_times)
+    # Padded with the last time repeated (`padded_length`), then cut back.
+    pad = (0, padded_length(count) - count)
+    result = run(sample_times=jnp.pad(sample_times, pad, mode="edge"))
+    assert result.samples is not None
+    samples = jax.tree.map(lambda leaf: leaf[:count], result.samples)
+    return dataclasses.replace(result, samples=samples)
+
+
+def padded_length(points: int) -> int:
+    """The number of sample times `simulate` compiles for ``points`` of them: the
+    next power of two, at least 256. Requests of different lengths (ground-test
+    recordings, the fit's data) then share one compiled program per power of two,
+    where each length compiled its own (about 10 s on a 2-core machine)."""
+    return max(256, 1 << (points - 1).bit_length())

@@ -383,6 +383,33 @@ def test_tension_curvature_is_the_second_derivative_along_the_trajectory(
     assert checked == (6 if system == "rocket" else 3)
 
 
+def test_sample_times_of_any_length_share_one_program(default_dict):
+    # simulate pads the sample times to a power of two (at least 256) and cuts the
+    # samples back: a request of another length reuses the program, and its samples
+    # are those of the longer request, bit for bit.
+    from deployjax.internal import simulate_jit
+
+    def compiled():
+        return len(simulate_jit._programs), simulate_jit.plain._cached._cache_size()
+
+    case = case_from_dict(default_dict)
+    times = np.linspace(0.0, 1.0, 400)
+    longer = simulate(case, save_series=False, sample_times=times)
+    before = compiled()
+    shorter = simulate(case, save_series=False, sample_times=times[:300])
+    assert compiled() == before
+    assert shorter.samples.time.shape == (300,) and shorter.samples.state.shape == (
+        300,
+        4,
+    )
+    np.testing.assert_array_equal(shorter.samples.time, times[:300])
+    np.testing.assert_array_equal(shorter.samples.state, longer.samples.state[:300])
+    np.testing.assert_array_equal(shorter.samples.valid, longer.samples.valid[:300])
+    assert bool(np.all(shorter.samples.valid))
+    for name in ("deployment_time", "min_tension", "min_tension_time"):
+        assert float(getattr(shorter, name)) == float(getattr(longer, name))
+
+
 def test_interior_minimum_of_tension(default_dict):
     # A short, high-friction riser, then the canopy, drogue: T_V falls then rises
     # again while the canopy unfurls, so its minimum is inside a segment, where the
