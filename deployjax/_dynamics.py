@@ -281,7 +281,7 @@ def tension_curvature(
     polish of a minimum, ``T - T'^2 / (2 T'')``, that error is multiplied by the
     square of the small T': against the nested derivative, an interior minimum moved
     by 3e-16 and its derivatives by 5e-15 (relative). The three points are evaluated
-    as one batch: a compiled program spends a third fewer operations on it than on
+    as one batch: in a compiled program it takes about a third of the operations of
     the exact nested derivative.
     """
     dynamics = FlightDynamics() if dynamics is None else dynamics

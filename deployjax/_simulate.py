@@ -885,10 +885,10 @@ def simulate(
 
     Compiled once per case structure (number of sections, system, atmosphere model,
     solver settings) and reused for any parameter values; ``sample_times`` are padded
-    to `padded_length` (the last time repeated) and the samples cut back, so that
-    requests of different lengths share a program. Under ``jax.vmap`` or
-    ``jax.grad`` call [`simulate_case`][deployjax.simulate_case] (or this function)
-    inside your own transformation.
+    to the next power of two, at least 256 (the last time repeated), and the samples
+    cut back, so that requests of different lengths share a program. Under
+    ``jax.vmap`` or ``jax.grad`` call [`simulate_case`][deployjax.simulate_case] (or
+    this function) inside your own transformation.
     """
     run = functools.partial(
         _simulate_jit,
