@@ -17,10 +17,10 @@ import jax.numpy as jnp
 from ._constants import STANDARD_GRAVITY
 from ._types import Array, BoolScalar, FloatScalar, FloatScalarLike
 
-# Every public function turns its arguments into arrays first (`_arrays`): arithmetic
-# on FloatScalarLike (a union of Python numbers and every array-like) would be typed
-# as that of any ArrayLike, complex numbers included, and checking it costs mypy tens
-# of seconds per expression.
+# The public functions do their arithmetic on arrays (`_arrays`) or in unannotated
+# helpers: arithmetic on FloatScalarLike (a union of Python numbers and every
+# array-like) would be typed as that of any ArrayLike, complex numbers included, and
+# checking it cost mypy tens of seconds per expression.
 
 __all__ = [
     "EjectionBalance",
@@ -86,23 +86,6 @@ def _ground_bracket(
 ):
     """{(Delta v)_G^2 + 2 [(p_inf)_G - (p_inf)_F] A_M L / (m_p)_G} of eq. (10)
     (m^2/s^2): twice the mortar's flight energy (D2) per unit ground pack mass."""
-    (
-        ground_pack_weight,
-        ground_velocity,
-        ground_pressure,
-        flight_pressure,
-        bore_area,
-        stroke,
-        gravity,
-    ) = _arrays(
-        ground_pack_weight,
-        ground_velocity,
-        ground_pressure,
-        flight_pressure,
-        bore_area,
-        stroke,
-        gravity,
-    )
     ground_pack_mass = ground_pack_weight / gravity
     return (
         ground_velocity**2
@@ -293,18 +276,7 @@ def flight_ejection_balance(
             ejection (m/s).
         gravity: as for `flight_ejection_velocity` (m/s^2).
     """
-    (
-        ground_pack_weight,
-        flight_pack_weight,
-        vehicle_weight,
-        ground_velocity,
-        ground_pressure,
-        flight_pressure,
-        bore_area,
-        stroke,
-        initial_velocity,
-        gravity,
-    ) = _arrays(
+    return _ejection_balance(
         ground_pack_weight,
         flight_pack_weight,
         vehicle_weight,
@@ -316,6 +288,21 @@ def flight_ejection_balance(
         initial_velocity,
         gravity,
     )
+
+
+def _ejection_balance(
+    ground_pack_weight,
+    flight_pack_weight,
+    vehicle_weight,
+    ground_velocity,
+    ground_pressure,
+    flight_pressure,
+    bore_area,
+    stroke,
+    initial_velocity,
+    gravity,
+):
+    """`flight_ejection_balance`'s arithmetic (unannotated arguments: see `_arrays`)."""
     ground_pack_mass = ground_pack_weight / gravity
     pack_mass = flight_pack_weight / gravity
     vehicle_mass = vehicle_weight / gravity
