@@ -913,7 +913,9 @@ def simulate(
 
 def padded_length(points: int) -> int:
     """The number of sample times `simulate` compiles for ``points`` of them: the
-    next power of two, at least 256. Requests of different lengths (ground-test
-    recordings, the fit's data) then share one compiled program per power of two,
-    where each length compiled its own (about 10 s on a 2-core machine)."""
+    next power of two, at least 256. Requests of different lengths (the time grids
+    of ground-test recordings) then share one compiled program per power of two,
+    where each length compiled its own (7-15 s each in the test suite's profile on
+    a 2-core machine). The ground-test fit calls `simulate_case` on its data as
+    given, unpadded."""
     return max(256, 1 << (points - 1).bit_length())

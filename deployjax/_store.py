@@ -332,10 +332,9 @@ class StoredFunction:
         if program is None:
             return None
         fixed = leaves[count:]
-        run = program
 
         def call(*first):
-            return run([*first, *fixed])
+            return program([*first, *fixed])
 
         return call
 
