@@ -95,7 +95,12 @@ def _draw_batch(indices, key_data, case, dispersions, lows, highs):
     return jax.vmap(lambda i: _draw(i, key, case, dispersions, lows, highs))(indices)
 
 
-@stored_jit(name="deployjax.monte_carlo_chunk")
+#: XLA's default options (its fusion emitters): the vmapped batch runs 30% faster
+#: with them than with the store's `CPU_COMPILER_OPTIONS` (docs/performance.md).
+_BATCH_OPTIONS: dict = {}
+
+
+@stored_jit(name="deployjax.monte_carlo_chunk", cpu_options=_BATCH_OPTIONS)
 def _run_chunk(indices, key_data, case, dispersions, lows, highs):
     """One chunk's draws and results; ``key_data`` is the raw data of the run's
     random key (``jax.random.key_data``: a stored executable takes plain arrays)."""
@@ -577,7 +582,7 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing,
     return total
 
 
-@stored_jit(name="deployjax.smooth_chunk")
+@stored_jit(name="deployjax.smooth_chunk", cpu_options=_BATCH_OPTIONS)
 def _smooth_chunk(
     x, paths, indices, weights, key_data, case, lows, highs, smoothing, modes
 ):

@@ -16,13 +16,17 @@ executable depends on:
 the function, the static parts and the shapes and dtypes of its arguments, the
 source of deployjax and of the function's own package, the versions of the JAX
 stack, the platform, the device and (on a CPU) the processor's model and
-instruction-set flags, ``XLA_FLAGS`` and the float64 setting. A change to any of
-them makes a new file, so a stale executable is never used. Results are those of
-the function traced in this process, bit for bit (the tests check it).
+instruction-set flags, ``XLA_FLAGS``, the compiler options and the float64 setting.
+A change to any of them makes a new file, so a stale executable is never used.
+Results are those of the function traced and compiled in this process, bit for bit
+(the tests check it).
 
-The store is skipped (the function is traced as by ``equinox.filter_jit``) when
-``DEPLOYJAX_NO_CACHE`` is set, inside another transformation (tracer arguments),
-for arguments on several devices or under several processes. A program with a host
+Programs compile with `compiler_options` (on a CPU, XLA's classic emitters, which
+compile in about two thirds of the time). With ``DEPLOYJAX_NO_CACHE`` set they are
+compiled the same way and kept in memory only. The function is traced as by
+``equinox.filter_jit``, with XLA's default options, inside another transformation
+(tracer arguments: the outermost jit compiles, with its own options), for arguments
+on several devices or under several processes. A program with a host
 callback (an object of its process), or whose executable XLA took from JAX's
 persistent cache (the store's file was deleted but not the cache's: on a CPU such an
 executable does not serialize completely), is used in memory but not stored: clear
@@ -63,6 +67,17 @@ _HOST_CALLBACK = re.compile(r"custom_call @\w*callback")
 #: LAPACK's kernels are bound to the process when a program using them is lowered;
 #: a stored program that calls them needs that done first (`_bind_lapack`).
 _LAPACK = re.compile(r"custom_call @lapack_")
+
+#: XLA's options for the programs compiled for a CPU, unless a function asks for
+#: others (``cpu_options``). XLA's newer "fusion emitters" (its MLIR code
+#: generation for fused loops) take about 40% of the compile time of the
+#: simulation and its derivatives on a 2-core CPU; the classic emitters compile
+#: those programs in 0.55-0.8 of the time and run them at the same speed
+#: (docs/performance.md, "Fusion emitters off"). The simulation's results are the
+#: same bit for bit; derivatives move in their last bits (1e-15 relative), the
+#: rounding of another fusion. The Monte-Carlo batches keep XLA's default: their
+#: vmapped code runs 30% faster with the fusion emitters.
+CPU_COMPILER_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
 
 _statistics = {"loaded": 0, "stored": 0, "traced": 0}
 _lock = threading.Lock()
@@ -177,6 +192,14 @@ def _environment_text() -> str:
     )
 
 
+def compiler_options(cpu_options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The XLA options a stored function compiles with on the default backend:
+    ``cpu_options`` (default `CPU_COMPILER_OPTIONS`) on a CPU, none elsewhere."""
+    if jax.default_backend() != "cpu":
+        return {}
+    return dict(CPU_COMPILER_OPTIONS if cpu_options is None else cpu_options)
+
+
 def _stable_repr(leaf) -> str:
     """A static leaf as text that is the same in every process: a function or class
     by its qualified name (``repr`` would hold its address)."""
@@ -287,12 +310,20 @@ class BoundCalls:
 
 class StoredFunction:
     """A filtered jit of ``fn`` whose compiled executable is kept on disk per input
-    structure (module docstring). Call it as ``fn``; ``plain`` is the
-    ``equinox.filter_jit`` it falls back to."""
+    structure (module docstring). Call it as ``fn``. Its programs compile with
+    ``compiler_options(cpu_options)`` (`compiler_options`); ``plain`` is the
+    ``equinox.filter_jit`` it falls back to (with XLA's default options: inside
+    another transformation the outermost jit's options apply)."""
 
-    def __init__(self, fn: Callable, name: str | None = None):
+    def __init__(
+        self,
+        fn: Callable,
+        name: str | None = None,
+        cpu_options: dict[str, Any] | None = None,
+    ):
         self.fn = fn
         self.name = name or f"{fn.__module__}.{fn.__qualname__}"
+        self.cpu_options = cpu_options
         self._traceable = _without_host_callbacks(fn)
         self.plain = eqx.filter_jit(self._traceable)
         self._programs: dict[str, _Program | _Pending | None] = {}
@@ -316,7 +347,7 @@ class StoredFunction:
         others fixed: ``bind(2, a, b, case)(a2, b2)`` is ``self(a2, b2, case)``
         without finding the program again (about 3.7 ms a call on a 2-core CPU:
         partitioning, flattening and hashing the arguments), for the many calls
-        of a root finding or an optimizer. None when the store cannot be used for
+        of a root finding or an optimizer. None when no program can be kept for
         these arguments (call the function itself then)."""
         if not all(eqx.is_array(args[i]) for i in range(count)):
             return None  # the first arguments are not one array each
@@ -344,7 +375,7 @@ class StoredFunction:
         later call waits for it; ``wait=True`` waits now). Tracing the next program
         while XLA compiles this one is how
         [`optimize.trade_study`][optimize.trade_study] prepares its three systems.
-        Returns False when the store cannot be used for these arguments (the first call
+        Returns False when no program can be kept for these arguments (the first call
         then traces and compiles)."""
         found = self._find(args, kwargs, background=True)
         if found is None:
@@ -356,10 +387,11 @@ class StoredFunction:
 
     def _find(self, args, kwargs, background: bool):
         """(key, array leaves) of the program for these arguments, after loading or
-        compiling it into ``_programs``; None when the store cannot be used."""
-        directory = _cache.store_directory()
-        if directory is None or jax.process_count() > 1:
+        compiling it into ``_programs``; None when the function must be traced by
+        ``plain`` instead (module docstring)."""
+        if jax.process_count() > 1:
             return None
+        directory = _cache.store_directory()  # None: compiled in memory only
         dynamic, static = eqx.partition((args, kwargs), eqx.is_array)
         leaves, treedef = jax.tree_util.tree_flatten(dynamic)
         if not all(_single_device(leaf) for leaf in leaves):
@@ -369,6 +401,7 @@ class StoredFunction:
             [
                 self.name,
                 _environment_text(),
+                repr(sorted(compiler_options(self.cpu_options).items())),
                 _package_digest("deployjax"),
                 _package_digest(self.fn.__module__.split(".")[0]),
                 str(treedef),
@@ -381,7 +414,9 @@ class StoredFunction:
             return None
         key = hashlib.sha256(text.encode()).hexdigest()[:40]
         if key not in self._programs:
-            program: _Program | _Pending | None = self._load(directory, key)
+            program: _Program | _Pending | None = None
+            if directory is not None:
+                program = self._load(directory, key)
             if program is None:
                 lowered = self._lower(key, treedef, static, leaves)
                 if lowered is None:
@@ -457,10 +492,11 @@ class StoredFunction:
 
         try:
             hits = _persistent_cache_hits()
-            compiled = lowered.compile()
+            options = compiler_options(self.cpu_options)
+            compiled = lowered.compile(compiler_options=options)
             # An executable from JAX's persistent cache does not serialize
             # completely: keep it in memory only.
-            if not storable or _persistent_cache_hits() != hits:
+            if directory is None or not storable or _persistent_cache_hits() != hits:
                 _count("traced")
                 return _Program(compiled, skeleton)
             payload = pickle.dumps((*serialize(compiled), skeleton, lapack))
@@ -483,8 +519,13 @@ def _write(path: Path, payload: bytes) -> None:
         pass
 
 
-def stored_jit(fn: Callable | None = None, *, name: str | None = None):
+def stored_jit(
+    fn: Callable | None = None,
+    *,
+    name: str | None = None,
+    cpu_options: dict[str, Any] | None = None,
+):
     """Decorator: [`StoredFunction`][deployjax.StoredFunction] of ``fn``."""
     if fn is None:
-        return functools.partial(stored_jit, name=name)
-    return StoredFunction(fn, name)
+        return functools.partial(stored_jit, name=name, cpu_options=cpu_options)
+    return StoredFunction(fn, name, cpu_options)

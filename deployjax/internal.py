@@ -27,7 +27,9 @@ from ._sensitivity import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
 from ._sensitivity import reported_paths as reported_paths
 from ._sensitivity import result_jacobian as result_jacobian
 from ._simulate import _simulate_jit as simulate_jit
+from ._store import CPU_COMPILER_OPTIONS as CPU_COMPILER_OPTIONS
 from ._store import BoundCalls as BoundCalls
+from ._store import compiler_options as compiler_options
 from ._systems import DEFAULT_DROGUE_STROKE as DEFAULT_DROGUE_STROKE
 from ._tangent import ResultTangent as ResultTangent
 from ._tangent import _result_tangent as result_tangent
