@@ -21,7 +21,11 @@ from deployjax import (
     simulate_case,
     status_names,
 )
-from deployjax.internal import DIFFERENTIABLE_OUTPUTS, result_jacobian
+from deployjax.internal import (
+    DIFFERENTIABLE_OUTPUTS,
+    compiler_options,
+    result_jacobian,
+)
 
 #: Every default-case run reaches full stretch, so the snatch load is one of them.
 OUTPUTS = (*DIFFERENTIABLE_OUTPUTS, "snatch_load")
@@ -152,7 +156,11 @@ def test_reverse_mode_under_vmap_across_stalls_time_limit_and_full_stretch(cases
         return total, (result.status, result.snatch_load)
 
     batch = jax.vmap(build)(velocities, limits)
-    backward = eqx.filter_jit(jax.vmap(jax.grad(weighted, has_aux=True)))
+    # Compiled as deployjax compiles its own programs (40 s instead of 51 s).
+    backward = eqx.filter_jit(
+        jax.vmap(jax.grad(weighted, has_aux=True)),
+        compiler_options=compiler_options(),
+    )
     grad, (status, snatch) = backward(batch)
     names = status_names(status)
     assert names == ["stall", "stall", "time_limit", "full_stretch", "full_stretch"]
