@@ -15,7 +15,12 @@ import numpy as np
 
 import deployjax as dj
 from deployjax import canonical_case
-from deployjax.internal import ResultTangent, result_tangent
+from deployjax.internal import (
+    CPU_COMPILER_OPTIONS,
+    ResultTangent,
+    compiler_options,
+    result_tangent,
+)
 from deployjax.internal import simulate_jit as _simulate_jit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,11 +34,18 @@ def _leaves_equal(a, b) -> bool:
     )
 
 
+def _same_jit(function):
+    """``equinox.filter_jit`` of a stored function's traced function, compiled with
+    the options its programs compile with (``plain`` has XLA's defaults, for use
+    inside other transformations)."""
+    return eqx.filter_jit(function._traceable, compiler_options=compiler_options())
+
+
 def test_stored_results_equal_the_plain_jit():
     # The rocket: the most segments (burnout) and the most parameters.
     case = canonical_case(dj.default_case(system="rocket"))
     stored = _simulate_jit(case, save_series=True)
-    plain = _simulate_jit.plain(case, save_series=True)
+    plain = _same_jit(_simulate_jit)(case, save_series=True)
     assert _leaves_equal(stored, plain)
     assert stored.status == plain.status  # the enumeration survives the store
     tangent = ResultTangent(case)
@@ -41,7 +53,8 @@ def test_stored_results_equal_the_plain_jit():
     direction[tangent.index("rocket.total_impulse")] = 1.0
     values, direction = jnp.asarray(tangent.values), jnp.asarray(direction)
     arguments = (values, direction, tangent.case, tangent.paths)
-    assert _leaves_equal(result_tangent(*arguments), result_tangent.plain(*arguments))
+    expected = _same_jit(result_tangent)(*arguments)
+    assert _leaves_equal(result_tangent(*arguments), expected)
     # Bound to the case, the program gives the call's results for other values
     # and directions (the evaluators' many calls reuse it so).
     bound = result_tangent.bind(2, *arguments)
@@ -58,6 +71,31 @@ def test_inside_a_transformation_the_plain_jit_is_used():
     # Under jit the arguments are tracers: the stored function traces as usual.
     inside = jax.jit(lambda c: dj.simulate(c, save_series=False).deployment_time)(case)
     assert float(inside) == float(outside)
+
+
+def test_compiler_options_key_the_program_and_apply_without_the_store(monkeypatch):
+    def triple(x):
+        return {"y": 3.0 * x}
+
+    default = dj.stored_jit(triple, name="tests.triple")
+    xla_default = dj.stored_jit(triple, name="tests.triple", cpu_options={})
+    x = jnp.arange(3.0)
+    assert float(default(x)["y"][2]) == float(xla_default(x)["y"][2]) == 6.0
+    # On a CPU the two compile with other options: other programs, other files.
+    if jax.default_backend() == "cpu":
+        assert compiler_options() == dict(CPU_COMPILER_OPTIONS) != {}
+        assert set(default._programs).isdisjoint(xla_default._programs)
+    else:  # no options elsewhere
+        assert set(default._programs) == set(xla_default._programs)
+    # With the store off the program is compiled the same way, in memory only.
+    monkeypatch.setenv("DEPLOYJAX_NO_CACHE", "1")
+    in_memory = dj.stored_jit(triple, name="tests.triple")
+    before = dj.store_statistics()
+    assert float(in_memory(x)["y"][1]) == 3.0
+    after = dj.store_statistics()
+    assert after["traced"] == before["traced"] + 1
+    assert after["stored"] == before["stored"]
+    assert list(in_memory._programs) == list(default._programs)
 
 
 def test_values_share_a_program_and_structures_do_not():
