@@ -70,13 +70,13 @@ _LAPACK = re.compile(r"custom_call @lapack_")
 
 #: XLA's options for the programs compiled for a CPU, unless a function asks for
 #: others (``cpu_options``). XLA's newer "fusion emitters" (its MLIR code
-#: generation for fused loops) take about 40% of the compile time of the
-#: simulation and its derivatives on a 2-core CPU; the classic emitters compile
-#: those programs in 0.55-0.8 of the time and run them at the same speed
-#: (docs/performance.md, "Fusion emitters off"). The simulation's results are the
-#: same bit for bit; derivatives move in their last bits (1e-15 relative), the
-#: rounding of another fusion. The Monte-Carlo batches keep XLA's default: their
-#: vmapped code runs 30% faster with the fusion emitters.
+#: generation for fused loops) take 35-45% of the compile time of the simulation
+#: and of its tangent on a 2-core CPU; with the classic emitters the simulation
+#: runs at the same speed and the tangent 0.2-0.4 ms slower (docs/performance.md,
+#: "XLA's classic emitters for the single-case programs"). The simulation's
+#: results are the same bit for bit; derivatives move in their last bits (up to
+#: 3e-15 relative), the rounding of another fusion. The Monte-Carlo batches keep
+#: XLA's default: their vmapped code runs 30% faster with the fusion emitters.
 CPU_COMPILER_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
 
 _statistics = {"loaded": 0, "stored": 0, "traced": 0}
