@@ -352,7 +352,13 @@ def _weighted(data: _Data, weights, model_x, model_rate):
     return jnp.concatenate([position, (model_rate - data.rate) * weights[1]])
 
 
-@stored_jit(name="deployjax.fit_solve")
+#: XLA's default options, not the store's `CPU_COMPILER_OPTIONS`: with the classic
+#: emitters' other rounding, Levenberg-Marquardt stops at values 3e-9 (relative)
+#: away, and a fit should give the same numbers whatever compiles it faster.
+_FIT_OPTIONS: dict = {}
+
+
+@stored_jit(name="deployjax.fit_solve", cpu_options=_FIT_OPTIONS)
 def _solve(case, indices, data, start, weights, solver, max_steps):
     import optimistix as optx
 
@@ -367,7 +373,7 @@ def _solve(case, indices, data, start, weights, solver, max_steps):
     return solution.value, solution.result, solution.stats["num_steps"]
 
 
-@stored_jit(name="deployjax.fit_model")
+@stored_jit(name="deployjax.fit_model", cpu_options=_FIT_OPTIONS)
 def _evaluate(case, indices, data, physical, weights):
     """At ``physical`` (F_fr then K of the covered sections): the weighted residuals,
     their Jacobian (forward mode), and the model's x(t) and rate at the data's

@@ -75,8 +75,8 @@ _LAPACK = re.compile(r"custom_call @lapack_")
 #: runs at the same speed and the tangent 0.2-0.4 ms slower (docs/performance.md,
 #: "XLA's classic emitters for the single-case programs"). The simulation's
 #: results are the same bit for bit; derivatives move in their last bits (up to
-#: 3e-15 relative), the rounding of another fusion. The Monte-Carlo batches keep
-#: XLA's default: their vmapped code runs 30% faster with the fusion emitters.
+#: 3e-15 relative), the rounding of another fusion. The Monte-Carlo batches and
+#: the ground-test fit keep XLA's default (their modules say why).
 CPU_COMPILER_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
 
 _statistics = {"loaded": 0, "stored": 0, "traced": 0}
