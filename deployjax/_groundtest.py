@@ -27,7 +27,7 @@ import numpy as np
 from ._case import Case
 from ._dynamics import GroundTestDynamics, ground_test_forces, segment_at
 from ._simulate import DeploymentResult, simulate, simulate_case
-from ._store import stored_jit
+from ._store import XLA_DEFAULTS, stored_jit
 from ._systems import Drogue, Rocket
 
 GROUND_TEST = GroundTestDynamics()
@@ -352,13 +352,11 @@ def _weighted(data: _Data, weights, model_x, model_rate):
     return jnp.concatenate([position, (model_rate - data.rate) * weights[1]])
 
 
-#: XLA's default options, not the store's `CPU_COMPILER_OPTIONS`: with the classic
-#: emitters' other rounding, Levenberg-Marquardt stops at values 3e-9 (relative)
-#: away, and a fit should give the same numbers whatever compiles it faster.
-_FIT_OPTIONS: dict = {}
-
-
-@stored_jit(name="deployjax.fit_solve", cpu_options=_FIT_OPTIONS)
+# The fit compiles with XLA's default options, not the store's
+# `CPU_COMPILER_OPTIONS`: with the classic emitters' other rounding,
+# Levenberg-Marquardt stops at values 3e-9 (relative) away, and a fit should give
+# the same numbers whatever compiles it faster.
+@stored_jit(name="deployjax.fit_solve", cpu_options=XLA_DEFAULTS)
 def _solve(case, indices, data, start, weights, solver, max_steps):
     import optimistix as optx
 
@@ -373,7 +371,7 @@ def _solve(case, indices, data, start, weights, solver, max_steps):
     return solution.value, solution.result, solution.stats["num_steps"]
 
 
-@stored_jit(name="deployjax.fit_model", cpu_options=_FIT_OPTIONS)
+@stored_jit(name="deployjax.fit_model", cpu_options=XLA_DEFAULTS)
 def _evaluate(case, indices, data, physical, weights):
     """At ``physical`` (F_fr then K of the covered sections): the weighted residuals,
     their Jacobian (forward mode), and the model's x(t) and rate at the data's

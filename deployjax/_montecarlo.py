@@ -36,7 +36,7 @@ from ._failure import (
 from ._paths import get_parameter, set_parameters
 from ._simulate import canonical_case, simulate_case
 from ._status import STATUS_NAMES, Status, status_code
-from ._store import stored_jit
+from ._store import XLA_DEFAULTS, stored_jit
 from ._validate import physical_range
 
 __all__ = [
@@ -95,12 +95,10 @@ def _draw_batch(indices, key_data, case, dispersions, lows, highs):
     return jax.vmap(lambda i: _draw(i, key, case, dispersions, lows, highs))(indices)
 
 
-#: XLA's default options (its fusion emitters): the vmapped batch runs 30% faster
-#: with them than with the store's `CPU_COMPILER_OPTIONS` (docs/performance.md).
-_BATCH_OPTIONS: dict = {}
-
-
-@stored_jit(name="deployjax.monte_carlo_chunk", cpu_options=_BATCH_OPTIONS)
+# The batches compile with XLA's default options (its fusion emitters): the vmapped
+# code runs 30% faster with them than with the store's `CPU_COMPILER_OPTIONS`
+# (docs/performance.md).
+@stored_jit(name="deployjax.monte_carlo_chunk", cpu_options=XLA_DEFAULTS)
 def _run_chunk(indices, key_data, case, dispersions, lows, highs):
     """One chunk's draws and results; ``key_data`` is the raw data of the run's
     random key (``jax.random.key_data``: a stored executable takes plain arrays)."""
@@ -582,7 +580,7 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing,
     return total
 
 
-@stored_jit(name="deployjax.smooth_chunk", cpu_options=_BATCH_OPTIONS)
+@stored_jit(name="deployjax.smooth_chunk", cpu_options=XLA_DEFAULTS)
 def _smooth_chunk(
     x, paths, indices, weights, key_data, case, lows, highs, smoothing, modes
 ):

@@ -22,7 +22,8 @@ Results are those of the function traced and compiled in this process, bit for b
 (the tests check it).
 
 Programs compile with `compiler_options` (on a CPU, XLA's classic emitters, which
-compile in about two thirds of the time). With ``DEPLOYJAX_NO_CACHE`` set they are
+compile in about two thirds of the time, unless the function asks for
+`XLA_DEFAULTS`). With ``DEPLOYJAX_NO_CACHE`` set they are
 compiled the same way and kept in memory only. The function is traced as by
 ``equinox.filter_jit``, with XLA's default options, inside another transformation
 (tracer arguments: the outermost jit compiles, with its own options), for arguments
@@ -78,6 +79,8 @@ _LAPACK = re.compile(r"custom_call @lapack_")
 #: 3e-15 relative), the rounding of another fusion. The Monte-Carlo batches and
 #: the ground-test fit keep XLA's default (their modules say why).
 CPU_COMPILER_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
+#: ``cpu_options`` of a function that compiles with XLA's own defaults on a CPU too.
+XLA_DEFAULTS: dict[str, Any] = {}
 
 _statistics = {"loaded": 0, "stored": 0, "traced": 0}
 _lock = threading.Lock()
