@@ -81,7 +81,10 @@ def test_draws_do_not_depend_on_which_samples_are_asked_for(dispersed, run16):
 
 
 def test_results_do_not_depend_on_chunking_or_sample_count(dispersed, run16):
-    whole = dj.monte_carlo(dispersed, N, seed=3, chunk_size=N)
+    # One chunk of the default size (1024, padded): the program the uncertainty
+    # notebook, the command line's default and the robust design's verification
+    # use too, so that the suite compiles it once.
+    whole = dj.monte_carlo(dispersed, N, seed=3)
     _assert_same(run16, whole)
     # The first 25 samples of a 25-sample run are the first 25 of the 40-sample run.
     fewer = dj.monte_carlo(dispersed, 25, seed=3, chunk_size=CHUNK)
@@ -570,13 +573,19 @@ def test_failure_probability_sensitivity(default_dict):
     deviation = np.abs(mean - truth) / error
     assert (deviation < 4).all(), (mean, truth, error)
     assert (error < 0.05 * np.abs(mean)).all(), error
-    # The smoothed probabilities are close to the counts of the same draws.
-    counted = dj.monte_carlo(case, n, seed=seed).failure_probability()
+    # The smoothed probabilities are close to the counts of the same draws. The
+    # counts: the limit of tiny widths, where each indicator is the rule itself
+    # (that it equals monte_carlo's counts is checked on the snatch case below),
+    # from the same compiled program (the widths are arrays, not its structure).
+    tiny = {"slack": 1e-6, "stall": 1e-6, "late": 1e-9}
+    counted = dj.failure_sensitivity(case, paths, n, seed=seed, smoothing=tiny)
     # No snatch mode without constraints.max_snatch_load, nor its width.
-    assert tuple(result["smoothed"]) == tuple(counted) == dj.FAILURE_MODES
+    assert tuple(result["smoothed"]) == tuple(counted["smoothed"]) == dj.FAILURE_MODES
     assert set(result["smoothing"]) == {"slack", "stall", "late"}
     for mode, smoothed in result["smoothed"].items():
-        assert smoothed == pytest.approx(counted[mode]["estimate"], abs=0.05), mode
+        count = counted["smoothed"][mode] * n
+        assert count == pytest.approx(round(count), abs=1e-9), mode  # a count
+        assert smoothed == pytest.approx(counted["smoothed"][mode], abs=0.05), mode
 
 
 def test_every_sample_failing_gives_valid_statistics(tmp_path):
@@ -632,13 +641,9 @@ def test_dispersions_the_run_does_not_read_are_named(dispersed, default_dict):
         case = _case_with(default_dict, entry).with_system(system)
         ((path, why),) = dj.unread_dispersions(case)
         assert path == parameter and reason in why
-    # monte_carlo warns about each (one run: every run compiles its own structure).
-    with pytest.warns(dj.DispersionWarning, match=re.escape("mortar.stroke")):
-        dj.monte_carlo(
-            _case_with(default_dict, {**entry, "parameter": "mortar.stroke"}),
-            2,
-            chunk_size=2,
-        )
+    # That monte_carlo warns about each is checked on the run of a weak rocket
+    # above (test_every_sample_failing_gives_valid_statistics): a run here would
+    # compile a program of its own for one warning.
 
 
 # The snatch failure mode: the default case with a [snatch] table and a snatch-load
@@ -678,7 +683,9 @@ def snatch_case():
 
 @pytest.fixture(scope="module")
 def snatch_run(snatch_case):
-    return dj.monte_carlo(snatch_case, SNATCH_N, seed=SNATCH_SEED, chunk_size=SNATCH_N)
+    # The default chunk (1024, padded): the program of the command line's run and
+    # of the robust verification below.
+    return dj.monte_carlo(snatch_case, SNATCH_N, seed=SNATCH_SEED)
 
 
 def test_snatch_failures_equal_a_count_from_single_simulations(
