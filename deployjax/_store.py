@@ -33,7 +33,9 @@ persistent cache (the store's file was deleted but not the cache's: on a CPU suc
 executable does not serialize completely), is used in memory but not stored: clear
 the whole cache directory, not only ``exported/``. Reading or writing the store
 never fails a call: a file that cannot be read is traced again, one that cannot be
-written is not kept.
+written is not kept. Processes that need the same program at the same time compile it
+once: while one traces and compiles it, the others wait on its lock file in the
+store, then load it.
 """
 
 from __future__ import annotations
@@ -418,19 +420,28 @@ class StoredFunction:
         key = hashlib.sha256(text.encode()).hexdigest()[:40]
         if key not in self._programs:
             program: _Program | _Pending | None = None
+            lock = None
             if directory is not None:
                 program = self._load(directory, key)
-            if program is None:
-                lowered = self._lower(key, treedef, static, leaves)
-                if lowered is None:
-                    program = None
-                elif background:
-                    future = _background().submit(
-                        self._compile, directory, key, *lowered
-                    )
-                    program = _Pending(future)
-                else:
-                    program = self._compile(directory, key, *lowered)
+                if program is None:
+                    # Another process compiling this program: wait, and load it.
+                    lock = _compile_lock(directory / f".{self.name}-{key}.lock")
+                    program = self._load(directory, key)
+            try:
+                if program is None:
+                    lowered = self._lower(key, treedef, static, leaves)
+                    if lowered is None:
+                        program = None
+                    elif background:
+                        future = _background().submit(
+                            self._compile, directory, key, *lowered, lock=lock
+                        )
+                        lock = None  # released by the compilation when it ends
+                        program = _Pending(future)
+                    else:
+                        program = self._compile(directory, key, *lowered)
+            finally:
+                _unlock(lock)
             self._programs[key] = program
         return key, leaves
 
@@ -488,9 +499,17 @@ class StoredFunction:
         storable = not _HOST_CALLBACK.search(text)
         return lowered, structure["skeleton"], storable, bool(_LAPACK.search(text))
 
-    def _compile(self, directory, key, lowered, skeleton, storable, lapack):
+    def _compile(self, directory, key, lowered, skeleton, storable, lapack, lock=None):
         """Compile a lowered program and store it (when it can be); None if
-        compiling fails."""
+        compiling fails. ``lock`` (`_compile_lock`) is released at the end."""
+        try:
+            return self._compile_and_store(
+                directory, key, lowered, skeleton, storable, lapack
+            )
+        finally:
+            _unlock(lock)
+
+    def _compile_and_store(self, directory, key, lowered, skeleton, storable, lapack):
         from jax.experimental.serialize_executable import serialize
 
         try:
@@ -508,6 +527,39 @@ class StoredFunction:
         _write(directory / f"{self.name}-{key}.jaxexe", payload)
         _count("stored")
         return _Program(compiled, skeleton)
+
+
+def _compile_lock(path: Path) -> int | None:
+    """Wait for, then hold, an exclusive lock on ``path`` (a program's lock file in
+    the store) while this process traces and compiles that program: another
+    process that needs the same program meanwhile (commands run side by side, the
+    test suite's workers) waits for it to be stored and loads it instead of
+    compiling it a second time. A lock (``fcntl.flock``) ends with its process,
+    however that ends. Returns the open file, for `_unlock`; None where there are
+    no such locks or the folder cannot be written (the program is compiled
+    without one)."""
+    try:
+        import fcntl
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    except (ImportError, OSError):
+        return None
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX)
+    except OSError:  # a file system without locks
+        os.close(descriptor)
+        return None
+    except BaseException:  # Ctrl-C while waiting
+        os.close(descriptor)
+        raise
+    return descriptor
+
+
+def _unlock(descriptor: int | None) -> None:
+    """Release a `_compile_lock` (closing its file releases it)."""
+    if descriptor is not None:
+        os.close(descriptor)
 
 
 def _write(path: Path, payload: bytes) -> None:

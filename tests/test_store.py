@@ -116,10 +116,12 @@ def test_values_share_a_program_and_structures_do_not():
 _CHILD = """
 import json, sys
 import deployjax as dj
-if sys.argv[1] == "small":  # a small stored program: the store's own mechanics
+if sys.argv[1].startswith("small"):  # a small stored program: the store's mechanics
     import jax.numpy as jnp
     sys.path.insert(0, sys.argv[2])
     from small_program import small
+    if sys.argv[1] == "small-after-ready":
+        print("ready", flush=True)
     value = float(small(jnp.arange(4.0))["y"][-1])
     print(json.dumps({"statistics": dj.store_statistics(), "value": value}))
 else:
@@ -178,6 +180,46 @@ def test_a_later_process_loads_instead_of_tracing(tmp_path):
         entry.unlink()
     fourth = _child(tmp_path)
     assert fourth["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}
+
+
+def test_a_program_another_process_is_compiling_is_waited_for(tmp_path):
+    # While a process traces and compiles a program it holds the program's lock
+    # file: another process that needs the program waits, then loads what the first
+    # stored, instead of compiling it too. Here the test holds the lock (as the
+    # first process would) and stores the program while the child waits.
+    import fcntl
+    import time
+
+    assert _child(tmp_path, "small")["statistics"]["stored"] == 1
+    (stored,) = (tmp_path / "exported").glob("tests.small-*.jaxexe")
+    (lock,) = (tmp_path / "exported").glob(".tests.small-*.lock")
+    assert lock.name == f".{stored.stem}.lock"
+    program = stored.read_bytes()
+    stored.unlink()
+    with (
+        tempfile.TemporaryDirectory(prefix="deployjax-test-module-") as module,
+        open(lock, "a") as held,
+    ):
+        (Path(module) / "small_program.py").write_text(_SMALL)
+        fcntl.flock(held, fcntl.LOCK_EX)
+        child = subprocess.Popen(
+            [sys.executable, "-c", _CHILD, "small-after-ready", module],
+            env={**os.environ, "DEPLOYJAX_CACHE_DIR": str(tmp_path)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+        )
+        assert child.stdout.readline().strip() == "ready"
+        time.sleep(1.0)  # it would have compiled the small program by now
+        assert child.poll() is None, child.communicate()
+        stored.write_bytes(program)
+    # The lock released (its file closed): the child loads the stored program.
+    out, err = child.communicate(timeout=120)
+    assert child.returncode == 0, err[-3000:]
+    done = json.loads(out)
+    assert done["statistics"] == {"loaded": 1, "stored": 0, "traced": 0}
+    assert done["value"] == 36.0
 
 
 def test_with_the_caches_off_nothing_is_loaded_or_written(tmp_path):
