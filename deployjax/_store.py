@@ -430,6 +430,9 @@ class StoredFunction:
             try:
                 if program is None:
                     lowered = self._lower(key, treedef, static, leaves)
+                    if lowered is None or not lowered[2]:  # nothing will be stored
+                        _unlock(lock)
+                        lock = None
                     if lowered is None:
                         program = None
                     elif background:
