@@ -29,6 +29,7 @@ from ._sensitivity import result_jacobian as result_jacobian
 from ._simulate import _simulate_jit as simulate_jit
 from ._store import CPU_COMPILER_OPTIONS as CPU_COMPILER_OPTIONS
 from ._store import BoundCalls as BoundCalls
+from ._store import _compile_lock as compile_lock
 from ._store import compiler_options as compiler_options
 from ._systems import DEFAULT_DROGUE_STROKE as DEFAULT_DROGUE_STROKE
 from ._tangent import ResultTangent as ResultTangent
@@ -45,6 +46,7 @@ from ._weights import main_pack_weight as main_pack_weight
 # The renamed private names are re-exported through __all__ (ruff keeps them).
 __all__ = [
     "cli_parser",
+    "compile_lock",
     "simulate_jit",
     "result_tangent",
     "write_outputs",

@@ -18,6 +18,7 @@ from deployjax import canonical_case
 from deployjax.internal import (
     CPU_COMPILER_OPTIONS,
     ResultTangent,
+    compile_lock,
     compiler_options,
     result_tangent,
 )
@@ -214,6 +215,10 @@ def test_a_program_another_process_is_compiling_is_waited_for(tmp_path):
         time.sleep(1.0)  # it would have compiled the small program by now
         assert child.poll() is None, child.communicate()
         stored.write_bytes(program)
+        # A holder stopped for longer than the wait is not waited for.
+        start = time.monotonic()
+        assert compile_lock(lock, wait=0.3) is None
+        assert time.monotonic() - start >= 0.3
     # The lock released (its file closed): the child loads the stored program.
     out, err = child.communicate(timeout=120)
     assert child.returncode == 0, err[-3000:]
