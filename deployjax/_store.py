@@ -33,9 +33,9 @@ persistent cache (the store's file was deleted but not the cache's: on a CPU suc
 executable does not serialize completely), is used in memory but not stored: clear
 the whole cache directory, not only ``exported/``. Reading or writing the store
 never fails a call: a file that cannot be read is traced again, one that cannot be
-written is not kept. Processes that need the same program at the same time compile it
-once: while one traces and compiles it, the others wait on its lock file in the
-store, then load it.
+written is not kept. Processes that need the same storable program at the same time
+compile it once: while one traces, compiles and stores it, the others wait on its
+lock file in the store (at most `LOCK_WAIT`), then load it.
 """
 
 from __future__ import annotations
