@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._case import Case
+from ._checks import checks_as_nan
 from ._dynamics import (
     AbstractDynamics,
     FlightDynamics,
@@ -757,6 +758,9 @@ def _snatch_fields(
     )
 
 
+# Traced with equinox's checks as NaN: a program that differentiates it has no host
+# callback, so that the persistent cache keeps it (`._checks`).
+@checks_as_nan()
 def simulate_case(
     case: Case,
     *,

@@ -55,6 +55,7 @@ import equinox as eqx
 import jax
 
 from . import _cache
+from ._checks import checks_as_nan
 
 __all__ = ["BoundCalls", "StoredFunction", "store_statistics", "stored_jit"]
 
@@ -227,29 +228,13 @@ def _single_device(leaf) -> bool:
 
 
 def _without_host_callbacks(fn: Callable) -> Callable:
-    """``fn`` traced with equinox's runtime checks in their ``"nan"`` mode.
-
-    equinox's checks (``eqx.error_if``) lower to a host callback that raises, and
-    lineax checks every *tangent* linear solve that way whatever its caller asks
-    (optimistix's implicit derivative of an event time is one): an executable with
-    a host callback can be neither stored nor kept by the persistent cache. In the
-    ``"nan"`` mode (equinox's ``EQX_ON_ERROR=nan``) a failed check gives NaN
-    instead: a derivative that does not exist (a singular event Jacobian) is then
-    NaN, and the callers report it as such. The primal simulation has no such
-    check (diffrax runs with ``throw=False`` and reports failures as a status).
-    The mode is read when a check is traced, so it is set for the trace only.
-    """
-    import equinox._errors as errors  # the module global the checks read
+    """``fn`` traced with equinox's runtime checks in their ``"nan"`` mode, so that
+    its executable has no host callback and can be stored (`._checks`)."""
 
     @functools.wraps(fn)
     def traced(*args, **kwargs):
-        with _lock:
-            saved, errors.EQX_ON_ERROR = errors.EQX_ON_ERROR, "nan"
-        try:
+        with checks_as_nan():
             return fn(*args, **kwargs)
-        finally:
-            with _lock:
-                errors.EQX_ON_ERROR = saved
 
     return traced
 

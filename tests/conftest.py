@@ -10,17 +10,70 @@ import pytest
 
 jax.config.update("jax_enable_x64", True)
 
-# One compilation cache and program store for the whole run: every xdist worker and
-# every command-line subprocess inherits it, so a program one test compiles is loaded
-# by the others (as on a user's machine after the first command). The process that
-# creates it (the xdist controller, or the only process) removes it at the end.
+# One compilation cache and program store for the suite: every xdist worker and every
+# command-line subprocess inherits it, so a program one test compiles is loaded by the
+# others (as on a user's machine after the first command). It is kept between runs on
+# a machine ($XDG_CACHE_HOME/deployjax/tests, else ~/.cache/deployjax/tests), as a
+# user's own cache is: a later run loads what an earlier one compiled. That cannot
+# serve a stale program: JAX's executables are keyed by the program itself, the
+# store's by the source of deployjax and optimize (`deployjax._store`). For a run
+# with an empty cache, set DEPLOYJAX_CACHE_DIR to an empty directory; tests of the
+# caches themselves use folders of their own.
 _OWN_CACHE = "DEPLOYJAX_CACHE_DIR" not in os.environ
+
+#: The suite's kept cache is pruned to three quarters of this (bytes) when a run
+#: starts above it: least recently read or written files first (about 170 MB per
+#: state of the source).
+SUITE_CACHE_BYTES = 2**30
+
+
+def _suite_cache() -> Path | None:
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    directory = Path(base) / "deployjax" / "tests"
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return directory if os.access(directory, os.W_OK) else None
+
+
+def _prune(directory: Path, limit: int) -> None:
+    """Remove the least recently used executables and stored programs of
+    ``directory`` (not lock files, not mypy's folder) until it holds under 3/4 of
+    ``limit``, if it holds more than ``limit``."""
+    entries = []
+    for folder in (directory, directory / "exported"):
+        for path in folder.glob("*"):
+            if path.name.startswith(".") or not path.is_file():
+                continue
+            try:
+                stat = path.stat()
+            except OSError:
+                continue
+            entries.append((max(stat.st_atime, stat.st_mtime), stat.st_size, path))
+    total = sum(size for _, size, _ in entries)
+    if total <= limit:
+        return
+    for _, size, path in sorted(entries):
+        if total <= limit * 3 // 4:
+            break
+        path.unlink(missing_ok=True)
+        total -= size
+
+
+_TEMPORARY_CACHE = False
 if _OWN_CACHE:
-    os.environ["DEPLOYJAX_CACHE_DIR"] = tempfile.mkdtemp(prefix="deployjax-tests-")
+    _kept = _suite_cache()
+    if _kept is not None:
+        _prune(_kept, SUITE_CACHE_BYTES)
+        os.environ["DEPLOYJAX_CACHE_DIR"] = str(_kept)
+    else:  # no writable home: a cache for this run only
+        _TEMPORARY_CACHE = True
+        os.environ["DEPLOYJAX_CACHE_DIR"] = tempfile.mkdtemp(prefix="deployjax-tests-")
 
 
 def pytest_unconfigure(config):
-    if _OWN_CACHE:
+    if _TEMPORARY_CACHE:
         shutil.rmtree(os.environ["DEPLOYJAX_CACHE_DIR"], ignore_errors=True)
 
 

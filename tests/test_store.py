@@ -262,3 +262,23 @@ def test_failed_checks_are_nan_not_host_callbacks():
     assert "callback" not in text
     singular = stored(jnp.zeros((2, 2)), jnp.ones(2))
     assert np.all(np.isnan(np.asarray(singular)))
+
+
+def test_a_users_derivative_of_the_simulation_has_no_host_callback():
+    # simulate_case traces equinox's checks in their NaN mode, so that JAX's
+    # persistent cache can keep a program a user writes around it (a host callback
+    # makes JAX refuse it), and gives the caller's mode back after.
+    import equinox._errors as errors
+
+    case = canonical_case(dj.default_case())
+
+    def deployment_time(velocity):
+        c = dj.set_parameter(case, "mortar.ejection_velocity", velocity)
+        return dj.simulate_case(
+            c, save_series=False, adjoint=dj.FORWARD_MODE
+        ).deployment_time
+
+    mode = errors.EQX_ON_ERROR
+    text = jax.jit(jax.jacfwd(deployment_time)).lower(38.0).as_text()
+    assert "callback" not in text
+    assert errors.EQX_ON_ERROR == mode

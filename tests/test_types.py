@@ -1,11 +1,13 @@
 """mypy over deployjax and optimize (part of the test suite).
 
 The configuration is pyproject.toml's ``[tool.mypy]`` (the packages checked, the
-strictness, the overrides). An empty cache, as in CI's clean clone, takes a minute or
-two (most of it reading JAX's and NumPy's annotations); a warm ``.mypy_cache`` a
-second or two."""
+strictness, the overrides). mypy's cache is kept in the suite's cache directory
+(``$DEPLOYJAX_CACHE_DIR/mypy``, see conftest.py), so that a clean clone of the
+repository finds it warm: an empty one takes a minute or two on 2 cores (most of it
+reading JAX's and NumPy's annotations), a warm one a second or two."""
 
 import importlib.util
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +20,15 @@ def test_mypy():
         "mypy is in the [test] extra; install it with .[test]"
     )
     done = subprocess.run(
-        [sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True, text=True
+        [
+            sys.executable,
+            "-m",
+            "mypy",
+            "--cache-dir",
+            str(Path(os.environ["DEPLOYJAX_CACHE_DIR"]) / "mypy"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
     )
     assert done.returncode == 0, done.stdout + done.stderr
