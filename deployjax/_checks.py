@@ -24,10 +24,11 @@ from __future__ import annotations
 import contextlib
 import threading
 from collections.abc import Iterator
+from typing import Any
 
 _lock = threading.Lock()
 _depth = 0
-_saved: str | None = None
+_saved: Any = None  # the caller's mode (equinox's type: a Literal of modes)
 
 
 @contextlib.contextmanager
