@@ -4,7 +4,7 @@ fresh processes, with an empty and a warm cache, beside a peer tool.
 Run from the repository root::
 
     python benchmarks/first_answer.py             # commands, library, peer (~4 min)
-    python benchmarks/first_answer.py --suite     # also the test suite's wall time
+    python benchmarks/first_answer.py --suite     # also the test suite, empty and kept cache
     python benchmarks/first_answer.py --skip peer --repeat 5
 
 Each figure is measured in fresh processes as a user meets it: ``empty`` with a new,
@@ -209,25 +209,32 @@ print(json.dumps({"value": design.value, "resolve_s": times}))
 
 
 def section_suite() -> dict:
-    log("suite: python -m pytest -q (a fresh cache of its own)")
-    start = time.perf_counter()
-    done = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        env={
-            k: v
-            for k, v in os.environ.items()
-            if k not in ("DEPLOYJAX_CACHE_DIR", "DEPLOYJAX_NO_CACHE")
-        },
-    )
-    wall = time.perf_counter() - start
-    return {
-        "wall_s": wall,
-        "returncode": done.returncode,
-        "summary": done.stdout.strip().splitlines()[-1] if done.stdout else "",
-    }
+    """The suite twice on one cache directory of its own: empty (as after a change
+    to deployjax or optimize, whose source keys every stored program), then kept
+    from that run (as a rerun, or a change to the tests only, finds it)."""
+    runs = {}
+    with tempfile.TemporaryDirectory(prefix="deployjax-suite-") as cache:
+        for name in ("empty", "kept"):
+            log(f"suite: python -m pytest -q ({name} cache)")
+            start = time.perf_counter()
+            done = subprocess.run(
+                [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+                env={
+                    **{
+                        k: v for k, v in os.environ.items() if k != "DEPLOYJAX_NO_CACHE"
+                    },
+                    "DEPLOYJAX_CACHE_DIR": cache,
+                },
+            )
+            runs[name] = {
+                "wall_s": time.perf_counter() - start,
+                "returncode": done.returncode,
+                "summary": done.stdout.strip().splitlines()[-1] if done.stdout else "",
+            }
+    return runs
 
 
 def rows(results: dict) -> list[tuple[str, str, str, str]]:
@@ -342,11 +349,13 @@ def rows(results: dict) -> list[tuple[str, str, str, str]]:
                 "",
             )
         )
-    suite = results.get("suite")
-    if suite:
+    suites = results.get("suite", {})
+    if "wall_s" in suites:  # a file from before the kept cache: one empty-cache run
+        suites = {"empty": suites}
+    for name, suite in suites.items():
         out.append(
             (
-                "test suite wall time (python -m pytest -q)",
+                f"test suite wall time (python -m pytest -q), {name} cache",
                 f"{suite['wall_s']:.0f} s ({suite['summary']})",
                 f"<= {SUITE_TARGET:g} s",
                 met(suite["wall_s"], SUITE_TARGET),
