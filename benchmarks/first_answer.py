@@ -45,6 +45,9 @@ COMMANDS = (
     ("optimize", ["optimize", "--system", "drogue", "--json"], 4.0, None),
     ("trade", ["trade", "--json"], 6.0, 20.0),
     ("montecarlo", ["montecarlo", "-n", "100000", "--json"], 4.0, None),
+    # The README's first command (no target of its own): the trade with its
+    # report's figures, written to a folder of the run's scratch directory.
+    ("trade_report", ["trade", "--json", "--report", "REPORT"], None, None),
 )
 
 #: The first call of a public function in a fresh Python process (target s).
@@ -117,6 +120,7 @@ def measure_pair(argv: list[str], repeat: int, scratch: Path) -> dict:
 def section_commands(repeat: int, scratch: Path) -> dict:
     results = {}
     for name, args, _, _ in COMMANDS:
+        args = [str(scratch / "report") if a == "REPORT" else a for a in args]
         log(f"command: deployjax {' '.join(args)}")
         entry = measure_pair([*deployjax_command(), *args], repeat, scratch)
         out = json.loads(entry.pop("stdout"))
@@ -256,13 +260,13 @@ def rows(results: dict) -> list[tuple[str, str, str, str]]:
         if name not in commands:
             continue
         entry = commands[name]
-        label = f"deployjax {' '.join(args)}"
+        label = f"deployjax {' '.join(args)}".replace("REPORT", "DIR")
         out.append(
             (
                 f"{label}, warm cache",
                 warm(entry),
-                f"<= {warm_target:g} s",
-                met(entry["warm_s"]["median"], warm_target),
+                f"<= {warm_target:g} s" if warm_target else "",
+                met(entry["warm_s"]["median"], warm_target) if warm_target else "",
             )
         )
         out.append(

@@ -915,6 +915,21 @@ def simulate(
     return dataclasses.replace(result, samples=samples)
 
 
+def prepare_simulation(case: Case, *, save_series: bool = True) -> bool:
+    """Get `simulate`'s program for ``case``'s structure ready without running it:
+    loaded from the store, or traced now and compiled in a background thread
+    (`StoredFunction.precompile`), so that the caller traces something else
+    meanwhile (the trade report prepares its three designs' simulations while the
+    trade study runs). Returns False when no program can be kept for it."""
+    return _simulate_jit.precompile(
+        canonical_case(case),
+        save_series=save_series,
+        dynamics=FLIGHT,
+        adjoint=None,
+        sample_times=None,
+    )
+
+
 def padded_length(points: int) -> int:
     """The number of sample times `simulate` compiles for ``points`` of them: the
     next power of two, at least 256. Requests of different lengths (the time grids

@@ -27,6 +27,7 @@ from ._sensitivity import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
 from ._sensitivity import reported_paths as reported_paths
 from ._sensitivity import result_jacobian as result_jacobian
 from ._simulate import _simulate_jit as simulate_jit
+from ._simulate import prepare_simulation as prepare_simulation
 from ._store import CPU_COMPILER_OPTIONS as CPU_COMPILER_OPTIONS
 from ._store import BoundCalls as BoundCalls
 from ._store import _compile_lock as compile_lock

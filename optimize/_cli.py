@@ -225,10 +225,14 @@ def _cmd_trade(args, context) -> int:
         {"--report": args.report}, inputs=[args.case], directories=["--report"]
     )
     case = _load(args, context)
-    from ._trade import sweep, trade_study
+    from ._trade import prepare_trade, sweep, trade_study
 
     progress = _Progress(args.max_iterations)
     try:
+        if args.report and args.failure_probability is None:
+            # The report's figures simulate every design with its time histories:
+            # those programs are traced and compiled with the trade's own.
+            prepare_trade(case, designs=True)
         study = trade_study(
             case,
             failure_probability=_chance(args),

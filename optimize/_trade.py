@@ -250,6 +250,30 @@ class TradeStudy:
         return "\n".join(lines) + "\n"
 
 
+def prepare_trade(
+    case: Case, systems: Sequence[str] | None = None, *, designs: bool = False
+) -> None:
+    """Trace every system's evaluator (the programs of a deterministic
+    [`trade_study`][optimize.trade_study]) and, with ``designs``, the simulation with
+    time histories of every system's design (those of the trade report's figures):
+    XLA compiles each in a background thread while the next is traced (tracing holds
+    the GIL, compiling does not). The evaluators first, the largest first (more
+    design variables: a wider Jacobian), so that the optimization can start
+    earliest. Programs already stored are loaded instead."""
+    from deployjax.internal import prepare_simulation
+
+    problems = []
+    for system in _systems(case, systems):
+        with_system = case.with_system(system)
+        variables = tuple(design_variables(with_system, system))
+        problems.append(DesignProblem(with_system, variables))
+    for problem in sorted(problems, key=lambda p: -len(p.paths)):
+        problem.precompile()
+    if designs:
+        for problem in problems:
+            prepare_simulation(problem.original)
+
+
 def trade_study(
     case: Case,
     *,
@@ -277,17 +301,7 @@ def trade_study(
     """
     systems = _systems(case, systems)
     if options.get("failure_probability") is None and "variables" not in options:
-        # Trace every system's evaluator first: XLA compiles each in the background
-        # while the next is traced (tracing holds the GIL, compiling does not). The
-        # largest first (more design variables: a wider Jacobian), so that its
-        # compilation starts earliest.
-        problems = []
-        for system in systems:
-            with_system = case.with_system(system)
-            variables = tuple(design_variables(with_system, system))
-            problems.append(DesignProblem(with_system, variables))
-        for problem in sorted(problems, key=lambda p: -len(p.paths)):
-            problem.precompile()
+        prepare_trade(case, systems)
     designs = {}
     for system in systems:
         step = None if callback is None else (lambda it, s=system: callback(s, it))

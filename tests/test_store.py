@@ -282,3 +282,23 @@ def test_a_users_derivative_of_the_simulation_has_no_host_callback():
     text = jax.jit(jax.jacfwd(deployment_time)).lower(38.0).as_text()
     assert "callback" not in text
     assert errors.EQX_ON_ERROR == mode
+
+
+def test_a_prepared_simulation_is_the_program_simulate_runs(monkeypatch):
+    # prepare_simulation (the trade report's designs, prepared during the trade)
+    # must get ready the very program `simulate` then runs, not another one.
+    from deployjax.internal import prepare_simulation
+
+    keys = []
+    find = _simulate_jit._find
+
+    def recording(args, kwargs, background):
+        found = find(args, kwargs, background)
+        keys.append(None if found is None else found[0])
+        return found
+
+    monkeypatch.setattr(_simulate_jit, "_find", recording)
+    case = dj.set_parameter(dj.default_case(), "mortar.ejection_velocity", 41.0)
+    assert prepare_simulation(case)
+    dj.simulate(case)
+    assert len(keys) == 2 and keys[0] is not None and keys[0] == keys[1]
