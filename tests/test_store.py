@@ -302,3 +302,38 @@ def test_a_prepared_simulation_is_the_program_simulate_runs(monkeypatch):
     assert prepare_simulation(case)
     dj.simulate(case)
     assert len(keys) == 2 and keys[0] is not None and keys[0] == keys[1]
+
+
+def test_the_suites_kept_cache_is_pruned_least_recently_used_first(tmp_path):
+    # tests/conftest.py keeps the suite's cache between runs and prunes it when a
+    # run starts above its limit: the least recently read or written executables
+    # and stored programs go first, down to 3/4 of the limit; lock files and
+    # mypy's folder stay.
+    from conftest import _prune
+
+    (tmp_path / "exported").mkdir()
+    (tmp_path / "mypy").mkdir()
+    files = {
+        "old-cache": 1000,
+        "exported/old.jaxexe": 1000,
+        "read-recently-cache": 1000,
+        "exported/new.jaxexe": 1000,
+        "exported/.new.lock": 0,
+        "mypy/module.data.json": 5000,
+    }
+    for age, (name, size) in enumerate(reversed(files.items())):
+        path = tmp_path / name
+        path.write_bytes(b"x" * size)
+        os.utime(path, (1e9 - age * 1e6, 1e9 - age * 1e6))
+    # Written long ago, read just now: not among the least recently used.
+    os.utime(tmp_path / "read-recently-cache", (2e9, 1e8))
+    _prune(tmp_path, limit=10_000)  # 4000 bytes counted: under the limit
+    assert all((tmp_path / name).exists() for name in files)
+    _prune(tmp_path, limit=3000)  # pruned to <= 2250: two of the four go
+    left = {name for name in files if (tmp_path / name).exists()}
+    assert left == {
+        "read-recently-cache",
+        "exported/new.jaxexe",
+        "exported/.new.lock",
+        "mypy/module.data.json",
+    }
