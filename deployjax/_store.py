@@ -26,8 +26,9 @@ compile in about two thirds of the time, unless the function asks for
 `XLA_DEFAULTS`). With ``DEPLOYJAX_NO_CACHE`` set they are
 compiled the same way and kept in memory only. The function is traced as by
 ``equinox.filter_jit``, with XLA's default options, inside another transformation
-(tracer arguments: the outermost jit compiles, with its own options), for arguments
-on several devices or under several processes. A program with a host
+(tracer arguments: the outermost jit compiles, with its own options) and for
+arguments on several devices. Each process of a ``jax.distributed`` job keeps
+programs of its own (`_process_text`). A program with a host
 callback (an object of its process), or whose executable XLA took from JAX's
 persistent cache (the store's file was deleted but not the cache's: on a CPU such an
 executable does not serialize completely), is used in memory but not stored: clear
@@ -220,6 +221,19 @@ def _abstract(leaf) -> tuple:
     return (tuple(leaf.shape), str(leaf.dtype), bool(getattr(leaf, "weak_type", False)))
 
 
+def _process_text() -> str:
+    """The device a process of a ``jax.distributed`` job runs on, for the key.
+
+    Each process of such a job (`deployjax montecarlo --processes`) runs the stored
+    programs on its one local device, whose id is its own (process 1's CPU is
+    device 1), and an executable loads only onto the device id it was compiled for:
+    each process keeps its own programs, which its successors in the next job load.
+    Empty in a single process."""
+    if jax.process_count() == 1:
+        return ""
+    return f"process device {jax.local_devices()[0].id} of {jax.device_count()}"
+
+
 def _single_device(leaf) -> bool:
     if isinstance(leaf, jax.core.Tracer):
         return False
@@ -379,8 +393,6 @@ class StoredFunction:
         """(key, array leaves) of the program for these arguments, after loading or
         compiling it into ``_programs``; None when the function must be traced by
         ``plain`` instead (module docstring)."""
-        if jax.process_count() > 1:
-            return None
         directory = _cache.store_directory()  # None: compiled in memory only
         dynamic, static = eqx.partition((args, kwargs), eqx.is_array)
         leaves, treedef = jax.tree_util.tree_flatten(dynamic)
@@ -391,6 +403,7 @@ class StoredFunction:
             [
                 self.name,
                 _environment_text(),
+                _process_text(),
                 repr(sorted(compiler_options(self.cpu_options).items())),
                 _package_digest("deployjax"),
                 _package_digest(self.fn.__module__.split(".")[0]),

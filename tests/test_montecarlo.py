@@ -364,6 +364,8 @@ def test_two_processes_give_the_same_results(run16, tmp_path, capsys):
     # `--processes 2` runs a jax.distributed job of 2 processes on localhost (gloo
     # collectives on CPU), each pinned to its share of the CPUs (DEPLOYJAX_CPUS):
     # each runs its share of the chunks; process 0 writes the combined samples.
+    # Each process keeps its chunk program in the suite's store (a later run of
+    # the suite loads them).
     if len(os.sched_getaffinity(0)) < 2:
         pytest.fail("this test needs 2 CPUs (one per process)")
     for bad in ("0", str(len(os.sched_getaffinity(0)) + 1)):
@@ -377,7 +379,6 @@ def test_two_processes_give_the_same_results(run16, tmp_path, capsys):
         capture_output=True,
         text=True,
         timeout=600,
-        env=dict(os.environ, DEPLOYJAX_NO_CACHE="1"),
     )
     assert done.returncode == 0, done.stderr[-3000:]
     combined = json.loads(done.stdout)  # one JSON document: only process 0 reports
