@@ -241,18 +241,6 @@ def _single_device(leaf) -> bool:
     return sharding is None or len(sharding.device_set) == 1
 
 
-def _without_host_callbacks(fn: Callable) -> Callable:
-    """``fn`` traced with equinox's runtime checks in their ``"nan"`` mode, so that
-    its executable has no host callback and can be stored (`._checks`)."""
-
-    @functools.wraps(fn)
-    def traced(*args, **kwargs):
-        with checks_as_nan():
-            return fn(*args, **kwargs)
-
-    return traced
-
-
 class _Program:
     """A compiled executable over flat array inputs, and the skeleton of its
     outputs (non-array parts, with `_Slot` where the arrays go)."""
@@ -328,7 +316,8 @@ class StoredFunction:
         self.fn = fn
         self.name = name or f"{fn.__module__}.{fn.__qualname__}"
         self.cpu_options = cpu_options
-        self._traceable = _without_host_callbacks(fn)
+        # Traced with equinox's checks as NaN: no host callback, so storable.
+        self._traceable = checks_as_nan()(fn)
         self.plain = eqx.filter_jit(self._traceable)
         self._programs: dict[str, _Program | _Pending | None] = {}
         functools.update_wrapper(self, fn)
