@@ -16,7 +16,7 @@ jax.config.update("jax_enable_x64", True)
 # a machine ($XDG_CACHE_HOME/deployjax/tests, else ~/.cache/deployjax/tests), as a
 # user's own cache is: a later run loads what an earlier one compiled. That cannot
 # serve a stale program: JAX's executables are keyed by the program itself, the
-# store's by the source of deployjax and optimize (`deployjax._store`). For a run
+# store's by the source of deployjax and optimize (`deployjax._runtime.store`). For a run
 # with an empty cache, set DEPLOYJAX_CACHE_DIR to an empty directory; tests of the
 # caches themselves use folders of their own.
 _OWN_CACHE = "DEPLOYJAX_CACHE_DIR" not in os.environ

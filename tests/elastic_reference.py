@@ -1,6 +1,6 @@
 """Independent scipy references for elastic suspension lines (the ``[snatch]`` table).
 
-Plain numpy + scipy, written from the model's description (``deployjax/_snatch.py``
+Plain numpy + scipy, written from the model's description (``deployjax/_model/snatch.py``
 and docs/model.md), not from its code; it does not import ``deployjax``. The
 report's pay-out equations come from ``reference.py`` (the rigid reference). Three
 models:

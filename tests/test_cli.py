@@ -306,7 +306,7 @@ def test_ctrl_c_exits_130_with_one_line_and_no_partial_output(tmp_path):
     # SIGINT, so Python's own handler is installed first.
     start = (
         "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)"
-        "; from deployjax._cli import main; sys.exit(main(sys.argv[1:]))"
+        "; from deployjax.internal import main; sys.exit(main(sys.argv[1:]))"
     )
     process = subprocess.Popen(
         [sys.executable, "-c", start, "montecarlo", "-n", "3000000"]
@@ -332,7 +332,7 @@ def test_an_interrupt_swallowed_by_a_callback_is_delivered_again():
 import signal, sys, time
 signal.signal(signal.SIGINT, signal.default_int_handler)
 from types import SimpleNamespace
-from deployjax._cli import _deliver_swallowed_interrupts
+from deployjax.internal import deliver_swallowed_interrupts as _deliver_swallowed_interrupts
 seen = []
 hook = _deliver_swallowed_interrupts(seen.append)
 other = SimpleNamespace(exc_type=ValueError, exc_value=ValueError("x"))

@@ -102,7 +102,7 @@ def test_results_do_not_depend_on_chunking_or_sample_count(dispersed, run16):
 
 def test_running_minimum_equals_the_minimum_over_the_saved_steps(dispersed, run16):
     # The batch saves no step (the solver tracks the minimum of T_V itself,
-    # deployjax/_tracking.py). The saved series of the same samples, filled in by
+    # deployjax/_engine/tracking.py). The saved series of the same samples, filled in by
     # NumPy's cubic Hermite interpolation (DeploymentResult.history), must give the
     # same minimum: up to the fill's resolution and the tracker's Newton polish.
     drawn = dj.draw_samples(dispersed, range(N), seed=3)

@@ -333,7 +333,7 @@ def test_tension_curvature_is_the_second_derivative_along_the_trajectory(
     default_dict, system
 ):
     # The polish of an interior minimum takes d^2T_V/dt^2 from a central difference
-    # of dT_V/dt (deployjax/_dynamics.py); here it is checked against the exact
+    # of dT_V/dt (deployjax/_model/dynamics.py); here it is checked against the exact
     # second derivative along the flow, a nested jax.jvp written in the test, at
     # states across both sections and (rocket) both sides of burnout. Measured:
     # 1e-14 to 3.6e-10 relative.
@@ -426,7 +426,7 @@ def test_interior_minimum_of_tension(default_dict):
         result.min_tension_time, ref["min_tension_time"], rtol=1e-3
     )
     # Without the series no step is saved: the minimum is the solver's running one
-    # (deployjax/_tracking.py), and it must match the reference just as well.
+    # (deployjax/_engine/tracking.py), and it must match the reference just as well.
     unsaved = simulate(case, save_series=False)
     np.testing.assert_allclose(unsaved.min_tension, ref["min_tension"], rtol=1e-7)
     np.testing.assert_allclose(

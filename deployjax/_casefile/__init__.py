@@ -1,0 +1,1 @@
+"""Case files: the TOML schema, validation with messages that name the key, reading and writing, measurement records."""

@@ -1,0 +1,1 @@
+"""The ``deployjax`` command line: argument parsing, one function per command, output files."""

@@ -1,0 +1,1 @@
+"""The report's physical model (TN D-5619) as pytrees and pure functions: the case and its parts, the extraction systems, the forces of eqs. (1)-(8), the relations and weights of eqs. (9)-(12), parameter paths."""

@@ -1,0 +1,1 @@
+"""Figures: the report's Figure 7 panels of one deployment, Monte-Carlo histograms."""
