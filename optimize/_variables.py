@@ -3,15 +3,12 @@
 from deployjax import SYSTEMS, Case, DesignVariable
 
 #: Each system's own design variables, (path, low, high), the first being the one an
-#: exact minimum design solves for. Rocket thrust only moves the constraints (eq. (12)
-#: weighs the impulse alone), so it is a second variable of the rocket problem, and
-#: its optimum often sits at a bound: 500 N to 20 kN by default (an extractor rocket
-#: of the report's class; a higher thrust is a mortar-like kick). Override any bounds
-#: with an ``[[optimize.variables]]`` entry of the same path.
+#: exact minimum design solves for: what each extraction system class declares
+#: (``design_variables``; rocket thrust, which only moves the constraints, is the
+#: rocket's second). Override any bounds with an ``[[optimize.variables]]`` entry of
+#: the same path.
 SYSTEM_VARIABLES: dict[str, tuple[tuple[str, float, float], ...]] = {
-    "mortar": (("mortar.ejection_velocity", 1.0, 200.0),),
-    "drogue": (("drogue.drag_area", 0.01, 100.0),),
-    "rocket": (("rocket.total_impulse", 10.0, 1.0e5), ("rocket.thrust", 500.0, 2.0e4)),
+    kind: cls.design_variables for kind, cls in SYSTEMS.items()
 }
 
 

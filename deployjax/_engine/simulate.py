@@ -37,7 +37,6 @@ from .._model.snatch import (
     snatch_vector_field,
     starting_hold,
 )
-from .._model.systems import Rocket
 from .._runtime.checks import checks_as_nan
 from .._runtime.store import StoredFunction
 from .._types import Array, Float, FloatScalar, IntScalar
@@ -1054,7 +1053,7 @@ def _initial_carry(run: _Run) -> _Carry:
             case.flight.altitude,
         ]
     )
-    burning0 = jnp.asarray(isinstance(system, Rocket)) & (run.burnout_time > 0)
+    burning0 = jnp.asarray(system.burnout_time is not None) & (run.burnout_time > 0)
     forces0 = run.dynamics.forces(0.0, state0, case, segment_at(case, 0, burning0))
     # A pack at rest that the forces cannot start moving has stalled at t = 0.
     stalled0 = (state0[1] <= 0) & (forces0.deployment_acceleration <= 0)
@@ -1208,23 +1207,23 @@ def simulate_case(
     if sample_times is not None:
         sample_times = jnp.asarray(sample_times, dtype=float)
     system = case.system
-    is_rocket = isinstance(system, Rocket)
+    has_burnout = system.burnout_time is not None
     n_sections = len(case.parachute.sections)
     save_steps = save_series or sample_times is not None
     # Elastic lines: a [snatch] table, in flight (the ground test's lines are rigid).
     elastic = case.snatch is not None and isinstance(dynamics, FlightDynamics)
     holds = elastic and n_sections > 1  # a hold at line stretch is possible
     # One segment per section, one more at burnout, one more for a hold.
-    deployment_segments = n_sections + (1 if is_rocket else 0) + (1 if holds else 0)
+    deployment_segments = n_sections + (1 if has_burnout else 0) + (1 if holds else 0)
     # The snatch phase: one segment, or two for a rocket that burns out in it.
-    snatch_segments = 0 if not elastic else (2 if is_rocket else 1)
+    snatch_segments = 0 if not elastic else (2 if has_burnout else 1)
     run = _Run(
         case=case,
         dynamics=dynamics,
         sample_times=sample_times,
         save_series=save_series,
         save_steps=save_steps,
-        burnout_time=system.burnout_time if isinstance(system, Rocket) else jnp.inf,
+        burnout_time=jnp.inf if not has_burnout else system.burnout_time,
         n_sections=n_sections,
         deployment_segments=deployment_segments,
         snatch_segments=snatch_segments,

@@ -215,7 +215,7 @@ def ground_test_forces(
     )
     bag_dynamic_pressure = 0.5 * case.atmosphere.density_at(altitude) * rate**2
     thrust = system.extraction_force(0.0, segment.burning)  # F_T alone (q = 0)
-    extractor_drag_area = getattr(system, "drag_area", 0.0)
+    extractor_drag_area = system.extractor_drag_area()
     drag = bag_dynamic_pressure * (bag.drag_area + extractor_drag_area)
     deployment_acceleration = thrust / exit_mass - (
         gravity + (resistance + drag) / exit_mass

@@ -20,7 +20,6 @@ import jax.numpy as jnp
 from .._types import BoolScalar, FloatScalar, FloatScalarLike
 from .constants import STANDARD_GRAVITY
 from .leaf import as_leaf
-from .relations import drogue_weight, mortar_reaction_load, rocket_weight
 
 __all__ = [
     "CALIBRATED_EJECTION_VELOCITY",
@@ -35,6 +34,7 @@ __all__ = [
     "reaction_load",
     "system_weight",
     "system_weight_extrapolating",
+    "weight_model",
 ]
 
 #: The report's table of Planetary Entry Parachute Program mortars:
@@ -150,7 +150,8 @@ def mortar_weight_extrapolating(
 # --------------------------------------------------------------------------------------
 
 
-def _system_name(case, system: str | None) -> str:
+def _selected_system(case, system: str | None):
+    """The system object of ``case`` named ``system`` (None: the case's own)."""
     from .systems import SYSTEMS
 
     if system is None:
@@ -159,12 +160,14 @@ def _system_name(case, system: str | None) -> str:
         raise ValueError(
             f"system must be None or one of {sorted(SYSTEMS)}, got {system!r}"
         )
-    if getattr(case, system) is None:
+    selected = getattr(case, system)
+    if selected is None:
         raise ValueError(f"the case has no [{system}] table")
-    return system
+    return selected
 
 
-def _weight_model(case) -> MortarWeightModel:
+def weight_model(case) -> MortarWeightModel:
+    """The case's ``[mortar_weight]`` coefficients, else the calibrated ones."""
     model = getattr(case, "mortar_weight", None)
     return MortarWeightModel() if model is None else model
 
@@ -213,24 +216,7 @@ def system_weight(case, system: str | None = None) -> dict[str, FloatScalar]:
         system: ``"mortar"``, ``"drogue"`` or ``"rocket"`` (its table must be in the
             case); ``None`` for ``case.deployment.system``.
     """
-    system = _system_name(case, system)
-    if system == "mortar":
-        parts = {"mortar": mortar_weight(main_pack_weight(case), _weight_model(case))}
-    elif system == "drogue":
-        drogue = case.drogue
-        parts = {
-            "drogue": drogue_weight(drogue.drag_area, dynamic_pressure_at_start(case)),
-            "drogue_mortar": mortar_weight(
-                drogue_pack_weight(case), _weight_model(case)
-            ),
-        }
-    else:
-        rocket = case.rocket
-        parts = {
-            "rocket": rocket_weight(
-                rocket.total_impulse, rocket.specific_impulse, rocket.mass_fraction
-            )
-        }
+    parts = _selected_system(case, system).hardware_weight(case)
     parts["total"] = sum(parts.values())  # type: ignore[assignment]  # (not empty)
     return parts
 
@@ -248,23 +234,8 @@ def system_weight_extrapolating(
     and eq. (12) rocket carry no range in the report and are never flagged.
     ``"total"`` is true when any component is.
     """
-    system = _system_name(case, system)
+    flags = _selected_system(case, system).weight_extrapolating(case)
     false = jnp.asarray(False)
-    if system == "mortar":
-        flags = {
-            "mortar": mortar_weight_extrapolating(
-                main_pack_weight(case), case.mortar.ejection_velocity
-            )
-        }
-    elif system == "drogue":
-        flags = {
-            "drogue": false,
-            "drogue_mortar": mortar_weight_extrapolating(
-                drogue_pack_weight(case), case.drogue.initial_rate
-            ),
-        }
-    else:
-        flags = {"rocket": false}
     total = false
     for flag in flags.values():
         total = total | flag
@@ -291,15 +262,4 @@ def reaction_load(case, system: str | None = None) -> FloatScalar:
         case: a [`Case`][deployjax.Case].
         system: as for [`system_weight`][deployjax.system_weight].
     """
-    system = _system_name(case, system)
-    if system == "mortar":
-        pack_mass = case.parachute.total_mass + case.bag.mass
-        return mortar_reaction_load(
-            pack_mass, case.mortar.ejection_velocity, case.mortar.stroke
-        )
-    if system == "drogue":
-        drogue = case.drogue
-        return mortar_reaction_load(
-            drogue.mass, drogue.initial_rate, drogue.effective_stroke
-        )
-    return jnp.zeros_like(case.rocket.total_impulse)
+    return _selected_system(case, system).reaction_load(case)

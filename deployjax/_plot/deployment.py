@@ -82,7 +82,7 @@ def plot_deployment(
                 for ax in axes[1:]:
                     ax.axvline(crossing, color="0.6", ls=":", lw=1.0)
     system = case.system
-    burnout = getattr(system, "burnout_time", None)
+    burnout = system.burnout_time
     if burnout is not None and float(burnout) < end_time:
         for ax in axes[1:]:
             ax.axvline(float(burnout), color="tab:orange", ls="-.", lw=1.0)

@@ -27,7 +27,6 @@ import numpy as np
 from .._engine.simulate import DeploymentResult, simulate, simulate_case
 from .._model.case import Case
 from .._model.dynamics import GroundTestDynamics, ground_test_forces, segment_at
-from .._model.systems import Drogue, Rocket
 from .._runtime.store import XLA_DEFAULTS, stored_jit
 
 GROUND_TEST = GroundTestDynamics()
@@ -36,11 +35,9 @@ GROUND_TEST = GroundTestDynamics()
 def check_ground_test_case(case: Case) -> None:
     """Raise ``ValueError`` unless ``case`` can be run as a ground test (a mortar or
     a rocket ejects the pack; a drogue needs an airflow the test does not have)."""
-    if isinstance(case.system, Drogue):
-        raise ValueError(
-            "deployment.system: a vertical ground test ejects the pack with a mortar "
-            "or a rocket, not a drogue"
-        )
+    refusal = case.system.ground_test_refusal
+    if refusal is not None:
+        raise ValueError(f"deployment.system: {refusal}")
 
 
 def simulate_ground_test(case: Case, *, sample_times=None) -> DeploymentResult:
@@ -126,7 +123,7 @@ def _inverse_c1(case: Case, time, x, rate, acceleration):
     def one(t, position, speed, measured):
         position = jnp.clip(position, 0.0, total_length)  # the masses of eq. (A5)
         section = jnp.minimum(jnp.searchsorted(ends, position, side="right"), last)
-        burning = t < system.burnout_time if isinstance(system, Rocket) else False
+        burning = False if system.burnout_time is None else t < system.burnout_time
         state = jnp.stack([position, speed, 0.0, case.flight.altitude])
         forces = ground_test_forces(t, state, case, segment_at(case, section, burning))
         return forces.resistance + forces.exit_mass * (

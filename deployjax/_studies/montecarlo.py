@@ -392,27 +392,21 @@ class DispersionWarning(UserWarning):
     [`unread_dispersions`][deployjax.unread_dispersions])."""
 
 
-#: Parameters the deployment run does not read: only the reaction load of eq. (9)
-#: (and the flight ejection balance, eq. (10)) do, and no Monte-Carlo failure mode
-#: counts the reaction load.
-_REACTION_LOAD_ONLY = ("mortar.stroke", "mortar.bore_area")
-
-
 def unread_dispersions(case: Case) -> tuple[tuple[str, str], ...]:
     """The dispersed parameters that the run of ``case`` (its system) does not read,
     each with the reason: another system's table, a mortar dimension that only the
     reaction load uses, or the altitude in a constant atmosphere. Their draws
     change no result; [`monte_carlo`][deployjax.monte_carlo] warns about each
     ([`DispersionWarning`][deployjax.DispersionWarning])."""
-    from .._model.systems import SYSTEMS
+    from .._model.systems import other_system_tables
 
-    system = case.deployment.system
+    system = case.system
     unread = []
     for d in case.dispersions:
         table = d.parameter.split(".")[0]
-        if table in SYSTEMS and table != system:
-            reason = f"the {system} system does not read [{table}]"
-        elif system == "mortar" and d.parameter in _REACTION_LOAD_ONLY:
+        if table in other_system_tables(system):
+            reason = f"the {system.kind} system does not read [{table}]"
+        elif d.parameter in system.reaction_load_only:
             reason = (
                 "only the reaction load (eq. (9)) reads it, and no failure mode "
                 "counts the reaction load"
