@@ -20,10 +20,10 @@ from ._casefile.validate import physical_range as physical_range
 from ._casefile.write import case_to_dict as case_to_dict
 from ._casefile.write import dumps_case as dumps_case
 from ._casefile.write import save_case as save_case
-from ._engine.simulate import SNATCH_EVENTS as SNATCH_EVENTS
-from ._engine.simulate import DeploymentResult as DeploymentResult
-from ._engine.simulate import Samples as Samples
-from ._engine.simulate import Series as Series
+from ._engine.result import SNATCH_EVENTS as SNATCH_EVENTS
+from ._engine.result import DeploymentResult as DeploymentResult
+from ._engine.result import Samples as Samples
+from ._engine.result import Series as Series
 from ._engine.simulate import canonical_case as canonical_case
 from ._engine.simulate import simulate as simulate
 from ._engine.simulate import simulate_case as simulate_case

@@ -197,7 +197,7 @@ def _result_json(result) -> dict:
 def _snatch_event(result) -> str | None:
     """``"line_stretch"`` or ``"full_stretch"``: where the snatch load occurs; None
     without ``[snatch]`` or short of line stretch."""
-    from .._engine.simulate import SNATCH_EVENTS
+    from .._engine.result import SNATCH_EVENTS
 
     if result.snatch_event is None or not math.isfinite(float(result.snatch_load)):
         return None

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._engine.simulate import DeploymentResult
+from .._engine.result import DeploymentResult
 from .._engine.status import status_name
 from .._model.case import Case
 

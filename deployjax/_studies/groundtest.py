@@ -24,7 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._engine.simulate import DeploymentResult, simulate, simulate_case
+from .._engine.result import DeploymentResult
+from .._engine.simulate import simulate, simulate_case
 from .._model.case import Case
 from .._model.dynamics import GroundTestDynamics, ground_test_forces, segment_at
 from .._runtime.store import XLA_DEFAULTS, stored_jit

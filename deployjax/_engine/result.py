@@ -1,0 +1,197 @@
+"""What a simulation returns: `DeploymentResult` (the events, the minimum tension, the snatch loads, the status), its saved `Series` and `Samples`, with their JSON and text forms."""
+
+from typing import TYPE_CHECKING
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from .._types import Array, Float, FloatScalar, IntScalar
+from .status import Status
+
+if TYPE_CHECKING:
+    pass
+
+from .history import _hermite_fill
+
+#: The names of `DeploymentResult.snatch_event`'s codes: where the snatch load occurs.
+SNATCH_EVENTS: tuple[str, ...] = ("line_stretch", "full_stretch")
+
+
+class Series(eqx.Module):
+    """Time histories saved at every accepted solver step, segment by segment.
+
+    Arrays have a leading axis of segments and a second axis of saved points; unused
+    points hold ``inf`` in ``time`` and ``valid`` is False there. Use
+    [`DeploymentResult.history`][deployjax.DeploymentResult.history] to get them as flat
+    NumPy arrays.
+
+    Attributes:
+        time: s. state: ``(x, rate, vehicle_velocity, altitude)``.
+        tension: T_V, eq. (4) (N). valid: which points are real.
+        state_rate, tension_rate: time derivatives of state and tension, for
+            interpolation between the saved points.
+        bag_tension, bag_tension_rate: with elastic lines (``[snatch]``), the
+            line tension at the bag (`Forces.bag_tension`) and its time derivative
+            (N, N/s); None otherwise.
+    """
+
+    time: Float[Array, "segments points"]
+    state: Float[Array, "segments points 4"]
+    tension: Float[Array, "segments points"]
+    valid: Array
+    state_rate: Float[Array, "segments points 4"]
+    tension_rate: Float[Array, "segments points"]
+    bag_tension: Float[Array, "segments points"] | None = None
+    bag_tension_rate: Float[Array, "segments points"] | None = None
+
+
+class Samples(eqx.Module):
+    """The state at requested times (``simulate_case(..., sample_times=...)``).
+
+    Attributes:
+        time: the requested times (s).
+        state: ``(x, rate, vehicle_velocity, altitude)`` at each time; after the end
+            of the run, the state at the end.
+        valid: whether each time fell inside the run.
+    """
+
+    time: Float[Array, " samples"]
+    state: Float[Array, "samples 4"]
+    valid: Array
+
+
+class DeploymentResult(eqx.Module):
+    """The outcome of one deployment run (or, under vmap, of a batch).
+
+    Attributes:
+        status: how the run ended ([`Status`][deployjax.Status]).
+        deployment_time: time of full stretch, stall or time limit (s).
+        deployed_length: x at the end (m).
+        rate_at_end: deployment rate at the end (m/s).
+        vehicle_velocity_at_end: vehicle speed at the end (m/s).
+        altitude_at_end: altitude at the end (m).
+        min_tension: minimum of T_V (eq. 4) from t = 0 to the end, on both sides of
+            every section jump (N).
+        min_tension_time: when that minimum occurs (s).
+        final_section: index of the section at the bag mouth at the end.
+        num_steps: accepted solver steps over all segments.
+        series: time histories, or None when not saved.
+        samples: the state at requested times, or None when none were requested.
+        line_stretch_time: when the lines came out of the bag (x reached the last
+            section, the canopy) (s); NaN when the run did not get there, None
+            when the case has no ``[snatch]`` table (elastic lines, `._snatch`).
+            With a one-section parachute, the time of full stretch.
+        line_stretch_rate: the bag's speed away from the vehicle then (m/s); NaN
+            or None likewise.
+        line_stretch_load: the largest line tension at the bag from line stretch
+            to the start of the canopy's pay-out: the hold's peak (the canopy in
+            the bag, until ``bag.canopy_release_load``), and the jump to the
+            canopy's pay-out tension (N); NaN or None likewise.
+        snatch_load: the largest line tension at the bag from line stretch to the
+            end of the hold after full stretch (its first peak) (N); NaN or None
+            likewise.
+        snatch_time: when it occurs (s, from t = 0); NaN or None likewise.
+        snatch_event: where it occurs, as `SNATCH_EVENTS` codes: 0
+            (``"line_stretch"``, up to full stretch) or 1 (``"full_stretch"``,
+            the hold after it); None without ``[snatch]``.
+        max_strain: the lines' strain at the snatch load, T / EA; NaN or None
+            likewise.
+        snatch_series: the hold after full stretch's time histories (``tension``
+            is the stretched lines' T, not T_V), one row per segment; None when
+            not saved or without ``[snatch]``.
+    """
+
+    status: Status
+    deployment_time: FloatScalar
+    deployed_length: FloatScalar
+    rate_at_end: FloatScalar
+    vehicle_velocity_at_end: FloatScalar
+    altitude_at_end: FloatScalar
+    min_tension: FloatScalar
+    min_tension_time: FloatScalar
+    final_section: IntScalar
+    num_steps: IntScalar
+    series: Series | None
+    samples: "Samples | None" = None
+    line_stretch_time: FloatScalar | None = None
+    line_stretch_rate: FloatScalar | None = None
+    line_stretch_load: FloatScalar | None = None
+    snatch_load: FloatScalar | None = None
+    snatch_time: FloatScalar | None = None
+    snatch_event: IntScalar | None = None
+    max_strain: FloatScalar | None = None
+    snatch_series: Series | None = None
+
+    def history(self, points_per_step: int = 1) -> dict[str, np.ndarray]:
+        """The saved series as flat NumPy arrays in time order (unbatched results).
+
+        Keys: ``t``, ``x``, ``rate``, ``vehicle_velocity``, ``altitude``,
+        ``tension``. At a section jump both sides appear, at the same time. With
+        ``points_per_step > 1`` each solver step is filled in by cubic Hermite
+        interpolation (values and time derivatives at both ends, fourth-order
+        accurate), for smooth plots; ``1`` gives the solver's own points. A run that
+        ended before its first step (a stall at t = 0, or a solver failure in the
+        first segment) has one point: where it ended.
+        """
+        if self.series is None:
+            raise ValueError("this result was computed with save_series=False")
+        if not np.asarray(self.series.valid).any():
+            return self._end_point()
+        return _flat_history(self.series, points_per_step)
+
+    def snatch_history(self, points_per_step: int = 1) -> dict[str, np.ndarray] | None:
+        """The snatch phase's series as flat NumPy arrays (keys as `history`, with
+        ``tension`` the stretched lines' T), from full stretch to the snatch load;
+        None without ``[snatch]``, without saved series or when the phase did not
+        run (short of full stretch, or nothing to arrest)."""
+        series = self.snatch_series
+        if series is None or not np.asarray(series.valid).any():
+            return None
+        return _flat_history(series, points_per_step)
+
+    def _end_point(self) -> dict[str, np.ndarray]:
+        """The history of a run that took no step: its state at the end (which is
+        its start), and the tension there, the minimum over that one point."""
+        point = {
+            "t": self.deployment_time,
+            "x": self.deployed_length,
+            "rate": self.rate_at_end,
+            "vehicle_velocity": self.vehicle_velocity_at_end,
+            "altitude": self.altitude_at_end,
+            "tension": self.min_tension,
+        }
+        return {
+            key: np.asarray(value, float).reshape(1) for key, value in point.items()
+        }
+
+
+def _flat_history(series: Series, points_per_step: int) -> dict[str, np.ndarray]:
+    """A `Series` as flat NumPy arrays in time order (`DeploymentResult.history`)."""
+    series = jax.tree.map(np.asarray, series)
+    columns = ("x", "rate", "vehicle_velocity", "altitude")
+    pieces: list[dict[str, np.ndarray]] = []
+    for seg in range(series.time.shape[0]):
+        valid = series.valid[seg]
+        if not valid.any():
+            continue
+        t = np.asarray(series.time[seg][valid])
+        values = [series.state[seg][valid], series.tension[seg][valid]]
+        slopes = [series.state_rate[seg][valid], series.tension_rate[seg][valid]]
+        if series.bag_tension is not None and series.bag_tension_rate is not None:
+            values.append(series.bag_tension[seg][valid])
+            slopes.append(series.bag_tension_rate[seg][valid])
+        value_columns, slope_columns = np.column_stack(values), np.column_stack(slopes)
+        if points_per_step > 1 and len(t) > 1:
+            t, value_columns = _hermite_fill(
+                t, value_columns, slope_columns, points_per_step
+            )
+        piece: dict[str, np.ndarray] = {"t": t, "tension": value_columns[:, 4]}
+        piece.update({name: value_columns[:, i] for i, name in enumerate(columns)})
+        if series.bag_tension is not None:
+            piece["bag_tension"] = value_columns[:, 5]
+        pieces.append(piece)
+    keys: tuple[str, ...] = ("t", *columns, "tension")
+    if series.bag_tension is not None:
+        keys = (*keys, "bag_tension")
+    return {key: np.concatenate([p[key] for p in pieces]) for key in keys}
