@@ -52,7 +52,7 @@ __all__ = [
 #: ``import optimize`` (which imports this module) loads no CLI code and no argparse.
 _CLI_NAMES = {
     "cli_parser": ("main", "_parser"),
-    "write_outputs": ("main", "_write_outputs"),
+    "write_outputs": ("common", "_write_outputs"),
     "main": ("main", "main"),
     "deliver_swallowed_interrupts": ("main", "_deliver_swallowed_interrupts"),
     "OutputError": ("outputs", "OutputError"),

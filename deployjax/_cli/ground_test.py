@@ -1,0 +1,187 @@
+"""``deployjax ground-test`` and ``deployjax fit``: the vertical ground test of appendix C and the fit of the unfurling resistance to its record."""
+
+import json
+import math
+
+from .common import (
+    _BadInput,
+    _check_outputs,
+    _load_ground_test,
+    _write_and_say,
+    _write_outputs,
+)
+from .simulate import _result_json, _status_line
+
+#: Highest --sample-rate of ground-test (Hz): a 20 s record is then 2 million
+#: points (the sampled simulation holds a few hundred bytes per point).
+_MAX_SAMPLE_RATE = 1e5
+
+
+def _cmd_ground_test(args) -> int:
+    _check_outputs(
+        {"--plot": args.plot, "--csv": args.csv},
+        inputs=[args.case],
+        plots=["--plot"],
+    )
+
+    if not (
+        math.isfinite(args.sample_rate) and 0 < args.sample_rate <= _MAX_SAMPLE_RATE
+    ):
+        raise _BadInput(
+            f"--sample-rate: must be > 0 and <= {_MAX_SAMPLE_RATE:g} Hz, "
+            f"got {args.sample_rate!r}"
+        )
+    case = _load_ground_test(args)
+    import numpy as np
+
+    from .._casefile.measurements import write_measurements
+    from .._studies.groundtest import simulate_ground_test
+
+    result = simulate_ground_test(case)
+    out = _result_json(result)
+    writers = []
+    if args.csv:
+        end = float(result.deployment_time)
+        times = np.arange(0.0, end, 1.0 / args.sample_rate)
+        samples = simulate_ground_test(case, sample_times=times).samples
+        assert samples is not None  # requested by sample_times
+        sampled = samples.state
+        writers.append(
+            (
+                "--csv",
+                args.csv,
+                lambda path: write_measurements(
+                    path, times, sampled[:, 0], sampled[:, 1]
+                ),
+            )
+        )
+
+    def plot(path):
+        from .._plot.deployment import plot_deployment
+
+        title = f"{case.name} - vertical ground test (eq. C1)"
+        plot_deployment(result, case, path, title=title)
+
+    writers.append(("--plot", args.plot, plot))
+    if args.json:
+        print(json.dumps(out, allow_nan=False), flush=True)
+        return _write_outputs(args.command, writers)
+    print(f"case:                 {case.name}")
+    print(f"ground test with:     {case.deployment.system}")
+    print(_status_line(result))
+    print(f"deployment time:      {out['deployment_time']:.6f} s")
+    print(f"deployed length:      {out['deployed_length']:.4f} m")
+    print(f"rate at end:          {out['rate_at_end']:.4f} m/s")
+    print(
+        f"minimum line tension: {out['min_tension']:.3f} N at t = "
+        f"{out['min_tension_time']:.6f} s"
+    )
+    return _write_and_say(args.command, writers)
+
+
+def _cmd_fit(args) -> int:
+    _check_outputs(
+        {"--plot": args.plot},
+        inputs=[args.case, args.measurements],
+        plots=["--plot"],
+    )
+    case = _load_ground_test(args)
+    from .._casefile.measurements import MeasurementError, read_measurements
+
+    try:
+        data = read_measurements(args.measurements)
+    except MeasurementError as error:
+        raise _BadInput(str(error)) from None
+    from .._studies.groundtest import fit_resistance
+
+    fit = fit_resistance(case, data["t"], data["x"], data.get("rate"))
+
+    def plot(path):
+        from .._plot.deployment import plot_fit
+
+        plot_fit(fit, data["t"], data["x"], path, rate=data.get("rate"))
+
+    writers = [("--plot", args.plot, plot)]
+    if args.json:
+        print(json.dumps(fit.to_json(), allow_nan=False), flush=True)
+        return _write_outputs(args.command, writers)
+    print(
+        f"case: {case.name}   measurements: {args.measurements} ({fit.points} points)"
+    )
+    print("unfurling resistance, eq. (8), fitted by least squares (1-sigma errors):")
+    width = max(len(s.name) for s in fit.sections)
+    for s in fit.sections:
+        print(
+            f"  {s.name:<{width}}  F_fr = {s.friction:11.5g} +- {s.friction_std:.3g} N"
+            f"   K = {s.pressure_parameter:11.5g} +- {s.pressure_parameter_std:.3g} s/m"
+        )
+    print(f"position residual RMS: {fit.residual_rms:.4g} m")
+    if fit.rate_residual_rms is not None:
+        print(f"rate residual RMS:     {fit.rate_residual_rms:.4g} m/s")
+    if not fit.converged:
+        print(f"warning: the fit did not converge in {fit.iterations} iterations")
+    return _write_and_say(args.command, writers)
+
+
+def _add_ground_test(commands) -> None:
+    """The ``ground-test`` command."""
+    ground = commands.add_parser(
+        "ground-test",
+        help="simulate the vertical ground test of appendix C (eq. C1)",
+        description=(
+            "Simulate the report's vertical ground test (appendix C, eq. C1): the "
+            "vehicle held fixed, the pack shot straight up by the case's mortar or "
+            "rocket against gravity, bag and rocket drag from the bag's own speed. "
+            "The case's atmosphere and gravity are the test site's. Without CASE, "
+            "the built-in ground-test case."
+        ),
+    )
+    ground.add_argument(
+        "case",
+        nargs="?",
+        metavar="CASE",
+        help="TOML case file (default: the built-in ground-test case)",
+    )
+    ground.add_argument("--json", action="store_true", help="print JSON on stdout")
+    ground.add_argument(
+        "--plot", metavar="FILE", help="write distance, rate and tension vs time"
+    )
+    ground.add_argument(
+        "--csv",
+        metavar="FILE",
+        help="write the motion as CSV (header t,x,rate), the format `fit` reads",
+    )
+    ground.add_argument(
+        "--sample-rate",
+        type=float,
+        default=1000.0,
+        metavar="HZ",
+        help="sampling rate of the --csv file (default 1000 Hz)",
+    )
+    ground.set_defaults(func=_cmd_ground_test)
+
+
+def _add_fit(commands) -> None:
+    """The ``fit`` command."""
+    fit = commands.add_parser(
+        "fit",
+        help="fit the unfurling resistance F_fr, K to a measured ground test",
+        description=(
+            "Least-squares fit of the bag friction F_fr and pressure parameter K "
+            "(eq. 8) of every section the data cover, to a measured vertical ground "
+            "test, by differentiating the ground-test simulation; standard errors "
+            "from the Jacobian. The case describes the test; its section values are "
+            "the starting guesses."
+        ),
+    )
+    fit.add_argument("case", metavar="CASE", help="TOML case file describing the test")
+    fit.add_argument(
+        "measurements",
+        metavar="MEASUREMENTS.csv",
+        help="CSV with a header and columns t (s), x (m) and optionally rate (m/s)",
+    )
+    fit.add_argument("--json", action="store_true", help="print JSON on stdout")
+    fit.add_argument(
+        "--plot", metavar="FILE", help="write measured vs fitted motion and residuals"
+    )
+    fit.set_defaults(func=_cmd_fit)
