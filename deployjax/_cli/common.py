@@ -156,13 +156,6 @@ def _write_in_place(path: Path, write, directory: bool) -> None:
             temporary.unlink(missing_ok=True)
 
 
-def _json_number(value: float) -> float | None:
-    """A float for JSON: null where it is not finite (a value that does not
-    exist)."""
-
-    return value if math.isfinite(value) else None
-
-
 #: Exit status of flight-velocity when the mortar cannot eject the pack in flight.
 _EXIT_INFEASIBLE = 1
 

@@ -10,7 +10,6 @@ from .common import (
     _write_and_say,
     _write_outputs,
 )
-from .simulate import _result_json, _status_line
 
 #: Highest --sample-rate of ground-test (Hz): a 20 s record is then 2 million
 #: points (the sampled simulation holds a few hundred bytes per point).
@@ -38,7 +37,6 @@ def _cmd_ground_test(args) -> int:
     from .._studies.groundtest import simulate_ground_test
 
     result = simulate_ground_test(case)
-    out = _result_json(result)
     writers = []
     if args.csv:
         end = float(result.deployment_time)
@@ -64,18 +62,9 @@ def _cmd_ground_test(args) -> int:
 
     writers.append(("--plot", args.plot, plot))
     if args.json:
-        print(json.dumps(out, allow_nan=False), flush=True)
+        print(json.dumps(result.to_json(), allow_nan=False), flush=True)
         return _write_outputs(args.command, writers)
-    print(f"case:                 {case.name}")
-    print(f"ground test with:     {case.deployment.system}")
-    print(_status_line(result))
-    print(f"deployment time:      {out['deployment_time']:.6f} s")
-    print(f"deployed length:      {out['deployed_length']:.4f} m")
-    print(f"rate at end:          {out['rate_at_end']:.4f} m/s")
-    print(
-        f"minimum line tension: {out['min_tension']:.3f} N at t = "
-        f"{out['min_tension_time']:.6f} s"
-    )
+    print(result.text(case, ground_test=True))
     return _write_and_say(args.command, writers)
 
 
@@ -105,21 +94,7 @@ def _cmd_fit(args) -> int:
     if args.json:
         print(json.dumps(fit.to_json(), allow_nan=False), flush=True)
         return _write_outputs(args.command, writers)
-    print(
-        f"case: {case.name}   measurements: {args.measurements} ({fit.points} points)"
-    )
-    print("unfurling resistance, eq. (8), fitted by least squares (1-sigma errors):")
-    width = max(len(s.name) for s in fit.sections)
-    for s in fit.sections:
-        print(
-            f"  {s.name:<{width}}  F_fr = {s.friction:11.5g} +- {s.friction_std:.3g} N"
-            f"   K = {s.pressure_parameter:11.5g} +- {s.pressure_parameter_std:.3g} s/m"
-        )
-    print(f"position residual RMS: {fit.residual_rms:.4g} m")
-    if fit.rate_residual_rms is not None:
-        print(f"rate residual RMS:     {fit.rate_residual_rms:.4g} m/s")
-    if not fit.converged:
-        print(f"warning: the fit did not converge in {fit.iterations} iterations")
+    print(fit.text(case.name, args.measurements))
     return _write_and_say(args.command, writers)
 
 

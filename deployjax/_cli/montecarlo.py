@@ -78,46 +78,7 @@ def _cmd_montecarlo(args) -> int:
     if args.json:
         print(json.dumps(out, allow_nan=False), flush=True)
         return _write_outputs(args.command, writers)
-    print(f"case:      {case.name}")
-    print(
-        f"system:    {result.system}   samples: {result.samples}   seed: {result.seed}"
-    )
-    print("outcomes:  " + ", ".join(f"{k} {v}" for k, v in out["outcomes"].items()))
-    print("failure probability (95 % Wilson interval):")
-    if result.max_snatch_load is not None:
-        print(f"  (snatch: snatch load above {result.max_snatch_load:.6g} N)")
-    for mode, p in out["failure_probability"].items():
-        lo, hi = p["ci95"]
-        print(
-            f"  {mode:<6} {p['estimate']:.4g}  [{lo:.4g}, {hi:.4g}]  "
-            f"({p['failures']} of {result.samples})"
-        )
-    print(
-        "quantiles         "
-        + "".join(f"{k:>12}" for k in ("p01", "p05", "p50", "p95", "p99"))
-        + "   of samples"
-    )
-    for name, q in out["quantiles"].items():
-        cells = "".join(
-            f"{v:>12.5g}" if v is not None else f"{'-':>12}" for v in q.values()
-        )
-        counted = out["quantile_samples"][name]
-        which = "all" if counted == result.samples else f"{counted}"
-        print(f"  {name:<16}{cells}   {which}")
-    if out["quantile_samples"]["deployment_time"] < result.samples:
-        which = (
-            "deployment time and rate at the end"
-            if result.snatch_load is None
-            else "deployment time, rate at the end and snatch load"
-        )
-        print(f"  ({which}: over the samples that reached full stretch)")
-    rate = out["simulation_rate"]
-    print(
-        f"simulation rate: {'-' if rate is None else f'{rate:.4g}'} samples/s "
-        "(compilation excluded); "
-        f"wall time {result.wall_time:.1f} s, of which compiling or loading the "
-        f"simulation {result.compile_time:.1f} s"
-    )
+    print(result.text(case.name))
     return _write_and_say(args.command, writers)
 
 

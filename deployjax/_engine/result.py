@@ -1,5 +1,6 @@
 """What a simulation returns: `DeploymentResult` (the events, the minimum tension, the snatch loads, the status), its saved `Series` and `Samples`, with their JSON and text forms."""
 
+import math
 from typing import TYPE_CHECKING
 
 import equinox as eqx
@@ -10,6 +11,8 @@ from .._types import Array, Float, FloatScalar, IntScalar
 from .status import Status
 
 if TYPE_CHECKING:
+    from .._model.case import Case
+
     pass
 
 from .history import _hermite_fill
@@ -59,6 +62,23 @@ class Samples(eqx.Module):
     time: Float[Array, " samples"]
     state: Float[Array, "samples 4"]
     valid: Array
+
+
+#: The elastic-lines results, null in JSON without ``[snatch]``.
+_ELASTIC_KEYS = (
+    "line_stretch_time",
+    "line_stretch_rate",
+    "line_stretch_load",
+    "snatch_load",
+    "snatch_time",
+    "max_strain",
+)
+
+
+def json_number(value: float) -> float | None:
+    """A float for JSON: null where it is not finite (a value that does not
+    exist)."""
+    return value if math.isfinite(value) else None
 
 
 class DeploymentResult(eqx.Module):
@@ -122,6 +142,103 @@ class DeploymentResult(eqx.Module):
     snatch_event: IntScalar | None = None
     max_strain: FloatScalar | None = None
     snatch_series: Series | None = None
+
+    def to_json(self) -> dict:
+        """The run's results as JSON values (``simulate --json``): the events, the
+        minimum tension, the snatch loads (null without ``[snatch]`` or short of
+        line stretch) and the saved series. For one run, not a vmapped batch."""
+        from .status import status_name
+
+        history = self.history()
+        return {
+            "status": status_name(self.status),
+            "deployment_time": float(self.deployment_time),
+            "deployed_length": float(self.deployed_length),
+            "rate_at_end": float(self.rate_at_end),
+            "vehicle_velocity_at_end": float(self.vehicle_velocity_at_end),
+            "min_tension": float(self.min_tension),
+            "min_tension_time": float(self.min_tension_time),
+            **{
+                key: None if value is None else json_number(float(value))
+                for key in _ELASTIC_KEYS
+                for value in [getattr(self, key)]
+            },
+            "snatch_event": self.snatch_event_name(),
+            "series": {
+                key: history[key].tolist()
+                for key in ("t", "x", "rate", "vehicle_velocity", "tension")
+            },
+        }
+
+    def snatch_event_name(self) -> str | None:
+        """``"line_stretch"`` or ``"full_stretch"``: where the snatch load occurs;
+        None without ``[snatch]`` or short of line stretch."""
+        if self.snatch_event is None or not math.isfinite(float(self.snatch_load)):
+            return None
+        return SNATCH_EVENTS[int(self.snatch_event)]
+
+    def status_line(self) -> str:
+        """``status: NAME`` with what it means when the run did not reach full
+        stretch (and, for a run that ended at t = 0, that the values are those at
+        the start)."""
+        from .status import Status, status_name
+
+        name = status_name(self.status)
+        line = f"status:               {name}"
+        if name != "full_stretch":
+            # mypy reads an eqx.Enumeration class subscript (the item's message) as
+            # a generic alias.
+            line += f" ({Status[self.status]})"  # type: ignore[misc]
+            if float(self.deployment_time) == 0.0:
+                line += "; the run ended at t = 0, the values are those at the start"
+        return line
+
+    def text(self, case: "Case", *, ground_test: bool = False) -> str:
+        """The run's results for a person (``simulate``; ``ground-test`` with
+        ``ground_test``): the case, the status, the events, the minimum tension
+        against ``constraints.min_tension`` and the snatch loads against
+        ``constraints.max_snatch_load``."""
+        out = self.to_json()
+        system = "ground test with:     " if ground_test else "system:               "
+        lines = [
+            f"case:                 {case.name}",
+            f"{system}{case.deployment.system}",
+            self.status_line(),
+            f"deployment time:      {out['deployment_time']:.6f} s",
+            f"deployed length:      {out['deployed_length']:.4f} m",
+            f"rate at end:          {out['rate_at_end']:.4f} m/s",
+        ]
+        if not ground_test:
+            lines.append(
+                f"vehicle speed at end: {out['vehicle_velocity_at_end']:.3f} m/s"
+            )
+        lines.append(
+            f"minimum line tension: {out['min_tension']:.3f} N at t = "
+            f"{out['min_tension_time']:.6f} s"
+        )
+        if ground_test:
+            return "\n".join(lines)
+        required = float(case.constraints.min_tension)
+        if out["min_tension"] < required:
+            lines.append(f"  lines go slack: minimum tension is below {required:g} N")
+        if out["line_stretch_time"] is not None:
+            lines.append(
+                f"line stretch:         t = {out['line_stretch_time']:.6f} s, bag at "
+                f"{out['line_stretch_rate']:.4f} m/s, load "
+                f"{out['line_stretch_load']:.1f} N"
+            )
+        if out["snatch_load"] is not None:
+            event = (out["snatch_event"] or "").replace("_", " ")
+            lines.append(
+                f"snatch load:          {out['snatch_load']:.1f} N at t = "
+                f"{out['snatch_time']:.6f} s, {event} (strain {out['max_strain']:.5f})"
+            )
+            limit = case.constraints.max_snatch_load
+            if limit is not None and out["snatch_load"] > float(limit):
+                lines.append(
+                    f"  above constraints.max_snatch_load = {float(limit):g} N"
+                )
+        return "\n".join(lines)
 
     def history(self, points_per_step: int = 1) -> dict[str, np.ndarray]:
         """The saved series as flat NumPy arrays in time order (unbatched results).

@@ -275,6 +275,32 @@ class FitResult:
     converged: bool
     iterations: int
 
+    def text(self, case_name: str, measurements: str) -> str:
+        """The fit for a person (``fit``): each section's F_fr and K with their
+        1-sigma errors, the residuals, and a warning if it did not converge."""
+        fit = self
+        lines: list[str] = []
+        lines.append(
+            f"case: {case_name}   measurements: {measurements} ({fit.points} points)"
+        )
+        lines.append(
+            "unfurling resistance, eq. (8), fitted by least squares (1-sigma errors):"
+        )
+        width = max(len(s.name) for s in fit.sections)
+        for s in fit.sections:
+            lines.append(
+                f"  {s.name:<{width}}  F_fr = {s.friction:11.5g} +- {s.friction_std:.3g} N"
+                f"   K = {s.pressure_parameter:11.5g} +- {s.pressure_parameter_std:.3g} s/m"
+            )
+        lines.append(f"position residual RMS: {fit.residual_rms:.4g} m")
+        if fit.rate_residual_rms is not None:
+            lines.append(f"rate residual RMS:     {fit.rate_residual_rms:.4g} m/s")
+        if not fit.converged:
+            lines.append(
+                f"warning: the fit did not converge in {fit.iterations} iterations"
+            )
+        return "\n".join(lines)
+
     def to_json(self) -> dict:
         """The ``deployjax fit --json`` object."""
         return {

@@ -23,6 +23,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .._casefile.validate import physical_range
+from .._engine.result import json_number
 from .._engine.simulate import canonical_case, simulate_case
 from .._engine.status import STATUS_NAMES, Status, status_code
 from .._model.case import Case
@@ -299,13 +300,65 @@ class MonteCarloResult:
                 p: float(self.values[index, j]) for j, p in enumerate(self.parameters)
             },
             "status": STATUS_NAMES[int(self.status[index])],
-            "deployment_time": _finite_or_none(float(self.deployment_time[index])),
-            "min_tension": _finite_or_none(float(self.min_tension[index])),
-            "rate_at_end": _finite_or_none(float(self.rate_at_end[index])),
+            "deployment_time": json_number(float(self.deployment_time[index])),
+            "min_tension": json_number(float(self.min_tension[index])),
+            "rate_at_end": json_number(float(self.rate_at_end[index])),
         }
         if self.snatch_load is not None:
-            out["snatch_load"] = _finite_or_none(float(self.snatch_load[index]))
+            out["snatch_load"] = json_number(float(self.snatch_load[index]))
         return out
+
+    def text(self, case_name: str) -> str:
+        """The run's statistics for a person (``montecarlo``): outcomes, failure
+        probabilities with their 95 % Wilson intervals, quantiles, the rate."""
+        result = self
+        out = self.to_json()
+        lines: list[str] = []
+        lines.append(f"case:      {case_name}")
+        lines.append(
+            f"system:    {result.system}   samples: {result.samples}   seed: {result.seed}"
+        )
+        lines.append(
+            "outcomes:  " + ", ".join(f"{k} {v}" for k, v in out["outcomes"].items())
+        )
+        lines.append("failure probability (95 % Wilson interval):")
+        if result.max_snatch_load is not None:
+            lines.append(
+                f"  (snatch: snatch load above {result.max_snatch_load:.6g} N)"
+            )
+        for mode, p in out["failure_probability"].items():
+            lo, hi = p["ci95"]
+            lines.append(
+                f"  {mode:<6} {p['estimate']:.4g}  [{lo:.4g}, {hi:.4g}]  "
+                f"({p['failures']} of {result.samples})"
+            )
+        lines.append(
+            "quantiles         "
+            + "".join(f"{k:>12}" for k in ("p01", "p05", "p50", "p95", "p99"))
+            + "   of samples"
+        )
+        for name, q in out["quantiles"].items():
+            cells = "".join(
+                f"{v:>12.5g}" if v is not None else f"{'-':>12}" for v in q.values()
+            )
+            counted = out["quantile_samples"][name]
+            which = "all" if counted == result.samples else f"{counted}"
+            lines.append(f"  {name:<16}{cells}   {which}")
+        if out["quantile_samples"]["deployment_time"] < result.samples:
+            which = (
+                "deployment time and rate at the end"
+                if result.snatch_load is None
+                else "deployment time, rate at the end and snatch load"
+            )
+            lines.append(f"  ({which}: over the samples that reached full stretch)")
+        rate = out["simulation_rate"]
+        lines.append(
+            f"simulation rate: {'-' if rate is None else f'{rate:.4g}'} samples/s "
+            "(compilation excluded); "
+            f"wall time {result.wall_time:.1f} s, of which compiling or loading the "
+            f"simulation {result.compile_time:.1f} s"
+        )
+        return "\n".join(lines)
 
     def to_json(self) -> dict:
         """The ``deployjax montecarlo --json`` object."""
@@ -322,7 +375,7 @@ class MonteCarloResult:
                 for name, counted in self.quantile_samples().items()
             },
             "worst": self.worst(),
-            "simulation_rate": _finite_or_none(self.simulation_rate),
+            "simulation_rate": json_number(self.simulation_rate),
             "wall_time": self.wall_time,
             "compile_time": self.compile_time,
         }
@@ -353,10 +406,6 @@ class MonteCarloResult:
                         else [repr(float(self.snatch_load[i]))]
                     )
                 )
-
-
-def _finite_or_none(value: float) -> float | None:
-    return value if math.isfinite(value) else None
 
 
 def _gather(outputs, samples: int, chunk: int, processes: int) -> list[np.ndarray]:

@@ -1,7 +1,12 @@
 """Derivatives of a deployment's results with respect to every case parameter."""
 
+import dataclasses
+import math
+
 import numpy as np
 
+from .._engine.result import json_number
+from .._engine.status import STATUS_NAMES
 from .._engine.tangent import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
 from .._engine.tangent import ELASTIC_OUTPUTS, ResultTangent
 from .._engine.tangent import differentiable_outputs as differentiable_outputs
@@ -98,3 +103,114 @@ def normalized_sensitivities(
             p = float(get_parameter(case, path))
             normalized[name][path] = p * dfdp / f if f != 0.0 else 0.0
     return normalized
+
+
+@dataclasses.dataclass(frozen=True)
+class SensitivityReport:
+    """What ``deployjax sensitivities`` reports: the values of
+    `sensitivity_outputs` and their derivatives with respect to `reported_paths`.
+
+    Attributes:
+        case: the case.
+        status: the run's status name.
+        values: ``{output: value}``.
+        derivatives: ``{output: {path: d output / d parameter}}``.
+        reason: why the run has no derivatives (a solver failure, a pack that never
+            moved), or None.
+    """
+
+    case: Case
+    status: str
+    values: dict[str, float]
+    derivatives: dict[str, dict[str, float]]
+    reason: str | None
+
+    @property
+    def undefined(self) -> list[str]:
+        """The parameters whose derivative of a finite output is not finite (the
+        event's derivative does not exist, e.g. a grazing full stretch)."""
+        return sorted(
+            {
+                p
+                for name, by_path in self.derivatives.items()
+                for p, d in by_path.items()
+                if not math.isfinite(d) and math.isfinite(self.values[name])
+            }
+        )
+
+    def to_json(self) -> dict:
+        """The ``sensitivities --json`` object (non-finite numbers as null)."""
+        return {
+            "status": self.status,
+            "values": {k: json_number(v) for k, v in self.values.items()},
+            "sensitivities": None
+            if self.reason
+            else {
+                name: {p: json_number(d) for p, d in by_path.items()}
+                for name, by_path in self.derivatives.items()
+            },
+            "reason": self.reason,
+        }
+
+    def text(self) -> str:
+        """The report for a person: the values, then the normalized sensitivity
+        (p/f) df/dp of each parameter with the raw df/dp, largest first."""
+        case, values, derivatives = self.case, self.values, self.derivatives
+        names = list(values)
+        lines = [
+            f"case: {case.name}   system: {case.deployment.system}   "
+            f"status: {self.status}",
+            "values: " + ", ".join(f"{k} = {v:.6g}" for k, v in values.items()),
+        ]
+        if self.reason:
+            lines.append(f"no sensitivities: {self.reason}")
+            return "\n".join(lines)
+        if self.undefined:
+            lines.append(
+                "undefined (the event's derivative does not exist, e.g. a grazing "
+                "full stretch): " + ", ".join(self.undefined)
+            )
+        normalized = normalized_sensitivities(case, derivatives, values)
+        lines.append(
+            "normalized sensitivity (p/f) df/dp, largest first; raw df/dp in brackets"
+        )
+        paths = sorted(
+            derivatives[names[0]],
+            key=lambda path: (
+                -max(
+                    abs(normalized[n][path])
+                    if math.isfinite(normalized[n][path])
+                    else 0.0
+                    for n in names
+                )
+            ),
+        )
+        width = max(len(path) for path in paths)
+        lines.append(f"{'parameter':<{width}}" + "".join(f"  {n:>26}" for n in names))
+        for path in paths:
+            cells = "".join(
+                f"  {normalized[n][path]:>+10.4f} [{derivatives[n][path]:>+12.4e}]"
+                for n in names
+            )
+            lines.append(f"{path:<{width}}{cells}")
+        return "\n".join(lines)
+
+
+def sensitivity_report(case: Case) -> SensitivityReport:
+    """`result_jacobian` of ``case`` over `sensitivity_outputs`, with the reason
+    when the run's derivatives describe nothing (a failed or unmoved run)."""
+    outputs, jacobian, code = result_jacobian(case)
+    status = STATUS_NAMES[code]
+    names = sensitivity_outputs(case)
+    reason = None
+    if status == "solver_failure":
+        reason = "the ODE solver failed, so the run's results have no derivatives"
+    elif outputs["deployment_time"] == 0.0:
+        reason = "the run ended at t = 0 (the pack never moved): no derivatives"
+    return SensitivityReport(
+        case=case,
+        status=status,
+        values={name: outputs[name] for name in names},
+        derivatives={name: jacobian[name] for name in names},
+        reason=reason,
+    )
