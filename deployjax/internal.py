@@ -30,10 +30,10 @@ from ._model.weights import dynamic_pressure_at_start as dynamic_pressure_at_sta
 from ._model.weights import main_pack_weight as main_pack_weight
 from ._runtime.distributed import local_environments as local_environments
 from ._runtime.distributed import run_local_processes as run_local_processes
-from ._runtime.store import CPU_COMPILER_OPTIONS as CPU_COMPILER_OPTIONS
+from ._runtime.files import _compile_lock as compile_lock
+from ._runtime.keys import CPU_COMPILER_OPTIONS as CPU_COMPILER_OPTIONS
+from ._runtime.keys import compiler_options as compiler_options
 from ._runtime.store import BoundCalls as BoundCalls
-from ._runtime.store import _compile_lock as compile_lock
-from ._runtime.store import compiler_options as compiler_options
 from ._studies.sensitivity import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
 from ._studies.sensitivity import reported_paths as reported_paths
 from ._studies.sensitivity import result_jacobian as result_jacobian

@@ -81,7 +81,7 @@ def _cmd_fit(args) -> int:
         data = read_measurements(args.measurements)
     except MeasurementError as error:
         raise _BadInput(str(error)) from None
-    from .._studies.groundtest import fit_resistance
+    from .._studies.fit import fit_resistance
 
     fit = fit_resistance(case, data["t"], data["x"], data.get("rate"))
 

@@ -60,6 +60,40 @@ def plot_deployment(
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
         ax.axvline(end_time, color="tab:red", ls="--", lw=1.0)
+    _mark_events(axes, history, case, ends, end_time)
+    tension_axis = axes[2]
+    tension_axis.axhline(float(case.constraints.min_tension), color="k", lw=0.8)
+    tension_axis.plot(
+        [float(result.min_tension_time)],
+        [float(result.min_tension)],
+        "o",
+        color="tab:red",
+        label=f"min $T_V$ = {float(result.min_tension):.1f} N",
+    )
+    tension_axis.legend(loc="best", fontsize=9)
+    axes[0].text(
+        end_time,
+        axes[0].get_ylim()[0],
+        f"{status}\nt = {end_time:.3f} s ",
+        color="tab:red",
+        fontsize=9,
+        va="bottom",
+        ha="right",
+    )
+    axes[-1].set_xlabel("Time t (s)")
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)
+    fig.suptitle(title or f"{case.name} - {case.deployment.system}", fontsize=11)
+    if path is not None:
+        fig.savefig(path, dpi=130)
+        plt.close(fig)
+    return fig
+
+
+def _mark_events(axes, history, case: Case, ends, end_time: float) -> None:
+    """Each section's end on the distance panel and its time on the others, and a
+    burnout before the end."""
+    t = history["t"]
     x_axis = axes[0]
     for i, (section, end) in enumerate(zip(case.parachute.sections, ends, strict=True)):
         x_axis.axhline(end, color="0.6", ls=":", lw=1.0)
@@ -94,33 +128,6 @@ def plot_deployment(
             fontsize=8,
             color="tab:orange",
         )
-    tension_axis = axes[2]
-    tension_axis.axhline(float(case.constraints.min_tension), color="k", lw=0.8)
-    tension_axis.plot(
-        [float(result.min_tension_time)],
-        [float(result.min_tension)],
-        "o",
-        color="tab:red",
-        label=f"min $T_V$ = {float(result.min_tension):.1f} N",
-    )
-    tension_axis.legend(loc="best", fontsize=9)
-    axes[0].text(
-        end_time,
-        axes[0].get_ylim()[0],
-        f"{status}\nt = {end_time:.3f} s ",
-        color="tab:red",
-        fontsize=9,
-        va="bottom",
-        ha="right",
-    )
-    axes[-1].set_xlabel("Time t (s)")
-    for ax in axes[:-1]:
-        ax.tick_params(labelbottom=False)
-    fig.suptitle(title or f"{case.name} - {case.deployment.system}", fontsize=11)
-    if path is not None:
-        fig.savefig(path, dpi=130)
-        plt.close(fig)
-    return fig
 
 
 def _plot_line_loads(axes, result: DeploymentResult, case: Case, history, snatch):

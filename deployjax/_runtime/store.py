@@ -36,18 +36,15 @@ the whole cache directory, not only ``exported/``. Reading or writing the store
 never fails a call: a file that cannot be read is traced again, one that cannot be
 written is not kept. Processes that need the same storable program at the same time
 compile it once: while one traces, compiles and stores it, the others wait on its
-lock file in the store (at most `LOCK_WAIT`), then load it.
-"""
+lock file in the store (at most `LOCK_WAIT`), then load it."""
 
 from __future__ import annotations
 
 import functools
 import hashlib
-import importlib.util
 import os
 import pickle
 import re
-import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -57,83 +54,26 @@ import jax
 
 from . import cache as _cache
 from .checks import checks_as_nan
+from .files import _compile_lock, _unlock, _write
+from .keys import (
+    _LAPACK,
+    _abstract,
+    _bind_lapack,
+    _environment_text,
+    _package_digest,
+    _process_text,
+    _single_device,
+    _stable_repr,
+    compiler_options,
+)
+from .monitoring import _count, _persistent_cache_hits, store_statistics
 
 __all__ = ["BoundCalls", "StoredFunction", "store_statistics", "stored_jit"]
-
-#: Version of the file layout (part of every key).
-_FORMAT = 3
-#: The JAX stack whose versions are part of every key.
-_STACK = ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax", "optax")
 #: A static part whose text holds a memory address differs in every process.
 _ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
 #: Host callbacks refer to Python objects of this process: a program with one is
 #: compiled and used in memory, never stored.
 _HOST_CALLBACK = re.compile(r"custom_call @\w*callback")
-#: LAPACK's kernels are bound to the process when a program using them is lowered;
-#: a stored program that calls them needs that done first (`_bind_lapack`).
-_LAPACK = re.compile(r"custom_call @lapack_")
-
-#: XLA's options for the programs compiled for a CPU, unless a function asks for
-#: others (``cpu_options``). XLA's newer "fusion emitters" (its MLIR code
-#: generation for fused loops) take 35-45% of the compile time of the simulation
-#: and of its tangent on a 2-core CPU; with the classic emitters the simulation
-#: runs at the same speed and the tangent 0.2-0.4 ms slower (docs/performance.md,
-#: "XLA's classic emitters for the single-case programs"). The simulation's
-#: results are the same bit for bit; derivatives move in their last bits (up to
-#: 3e-15 relative), the rounding of another fusion. The Monte-Carlo batches and
-#: the ground-test fit keep XLA's default (their modules say why).
-CPU_COMPILER_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
-#: ``cpu_options`` of a function that compiles with XLA's own defaults on a CPU too.
-XLA_DEFAULTS: dict[str, Any] = {}
-
-_statistics = {"loaded": 0, "stored": 0, "traced": 0}
-_lock = threading.Lock()
-
-
-def store_statistics() -> dict[str, int]:
-    """How this process's stored functions got their executables so far:
-    ``loaded`` from the store, ``stored`` (traced, compiled and written), ``traced``
-    without the store (it was off, or the call or the program could not use it)."""
-    return dict(_statistics)
-
-
-def _count(what: str) -> None:
-    with _lock:
-        _statistics[what] += 1
-
-
-_compile_thread = threading.local()
-_listening = False
-
-
-def _on_monitoring_event(event: str, **kwargs) -> None:
-    if event == "/jax/compilation_cache/cache_hits":
-        _compile_thread.hits = getattr(_compile_thread, "hits", 0) + 1
-
-
-def _persistent_cache_hits() -> int:
-    """Hits of JAX's persistent compilation cache in this thread so far.
-
-    An executable that JAX loaded from its persistent cache does not serialize
-    completely on a CPU (XLA leaves out kernels, and the stored copy fails in a
-    new process with "Function ... not found"); such a compile is kept in memory
-    only, never written to the store.
-    """
-    global _listening
-    with _lock:
-        if not _listening:
-            jax.monitoring.register_event_listener(_on_monitoring_event)
-            _listening = True
-    return getattr(_compile_thread, "hits", 0)
-
-
-@functools.cache
-def _bind_lapack() -> None:
-    """Bind LAPACK's kernels in this process, as lowering any LAPACK call does
-    (a stored program that calls LAPACK would crash without them)."""
-    import jax.numpy as jnp
-
-    jax.jit(jnp.linalg.qr).lower(jnp.zeros((1, 1)))
 
 
 class _Slot:
@@ -145,100 +85,6 @@ class _Slot:
 
 def _is_slot(x) -> bool:
     return isinstance(x, _Slot)
-
-
-@functools.cache
-def _package_digest(package: str) -> str:
-    """sha256 of the source files of ``package`` (names and contents)."""
-    spec = importlib.util.find_spec(package)
-    digest = hashlib.sha256(package.encode())
-    for location in (spec.submodule_search_locations or []) if spec else []:
-        for path in sorted(Path(location).rglob("*.py")):
-            digest.update(str(path.relative_to(location)).encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
-def _processor() -> str:
-    """The CPU's model and instruction-set flags (Linux), which compiled CPU code
-    depends on; empty where unknown."""
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        import platform
-
-        return platform.processor()
-    fields: dict[str, str] = {}
-    for line in text.splitlines():
-        name, _, value = line.partition(":")
-        fields.setdefault(name.strip(), value.strip())
-    return f"{fields.get('model name', '')}|{fields.get('flags', '')}"
-
-
-@functools.cache
-def _environment_text() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    versions = []
-    for name in _STACK:
-        try:
-            versions.append(f"{name}={version(name)}")
-        except PackageNotFoundError:
-            versions.append(f"{name}=-")
-    device = jax.local_devices()[0]
-    return ";".join(
-        [
-            f"format={_FORMAT}",
-            *versions,
-            f"device={device.platform}:{device.device_kind}",
-            f"client={device.client.platform_version}",
-            f"processor={_processor() if device.platform == 'cpu' else ''}",
-            f"x64={jax.config.jax_enable_x64}",  # type: ignore[attr-defined]
-            f"xla_flags={os.environ.get('XLA_FLAGS', '')}",
-        ]
-    )
-
-
-def compiler_options(cpu_options: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The XLA options a stored function compiles with on the default backend:
-    ``cpu_options`` (default `CPU_COMPILER_OPTIONS`) on a CPU, none elsewhere."""
-    if jax.default_backend() != "cpu":
-        return {}
-    return dict(CPU_COMPILER_OPTIONS if cpu_options is None else cpu_options)
-
-
-def _stable_repr(leaf) -> str:
-    """A static leaf as text that is the same in every process: a function or class
-    by its qualified name (``repr`` would hold its address)."""
-    import types
-
-    if isinstance(leaf, types.FunctionType | types.BuiltinFunctionType | type):
-        return f"<{type(leaf).__name__} {leaf.__module__}.{leaf.__qualname__}>"
-    return repr(leaf)
-
-
-def _abstract(leaf) -> tuple:
-    return (tuple(leaf.shape), str(leaf.dtype), bool(getattr(leaf, "weak_type", False)))
-
-
-def _process_text() -> str:
-    """The device a process of a ``jax.distributed`` job runs on, for the key.
-
-    Each process of such a job (`deployjax montecarlo --processes`) runs the stored
-    programs on its one local device, whose id is its own (process 1's CPU is
-    device 1), and an executable loads only onto the device id it was compiled for:
-    each process keeps its own programs, which its successors in the next job load.
-    Empty in a single process."""
-    if jax.process_count() == 1:
-        return ""
-    return f"process device {jax.local_devices()[0].id} of {jax.device_count()}"
-
-
-def _single_device(leaf) -> bool:
-    if isinstance(leaf, jax.core.Tracer):
-        return False
-    sharding = getattr(leaf, "sharding", None)
-    return sharding is None or len(sharding.device_set) == 1
 
 
 class _Program:
@@ -517,67 +363,6 @@ class StoredFunction:
         _write(directory / f"{self.name}-{key}.jaxexe", payload)
         _count("stored")
         return _Program(compiled, skeleton)
-
-
-#: Longest wait (s) for another process's lock on a program (`_compile_lock`): a
-#: holder stopped for longer (suspended, in a debugger) is not waited for.
-LOCK_WAIT = 600.0
-
-
-def _compile_lock(path: Path, wait: float | None = None) -> int | None:
-    """Wait for, then hold, an exclusive lock on ``path`` (a program's lock file in
-    the store) while this process traces and compiles that program: another
-    process that needs the same program meanwhile (commands run side by side, the
-    test suite's workers) waits for it to be stored and loads it instead of
-    compiling it a second time. A lock (``fcntl.flock``) ends with its process,
-    however that ends. Returns the open file, for `_unlock`; None where there are
-    no such locks, the folder cannot be written or the lock was not free within
-    ``wait`` seconds (default `LOCK_WAIT`): the program is then compiled without
-    one."""
-    import time
-
-    try:
-        import fcntl
-
-        path.parent.mkdir(parents=True, exist_ok=True)
-        descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    except (ImportError, OSError):
-        return None
-    deadline = time.monotonic() + (LOCK_WAIT if wait is None else wait)
-    try:
-        while True:
-            try:
-                fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                return descriptor
-            except BlockingIOError:  # held by another process
-                if time.monotonic() > deadline:
-                    break
-                time.sleep(0.05)
-    except OSError:  # a file system without locks
-        pass
-    except BaseException:  # Ctrl-C while waiting
-        os.close(descriptor)
-        raise
-    os.close(descriptor)
-    return None
-
-
-def _unlock(descriptor: int | None) -> None:
-    """Release a `_compile_lock` (closing its file releases it)."""
-    if descriptor is not None:
-        os.close(descriptor)
-
-
-def _write(path: Path, payload: bytes) -> None:
-    """Write ``payload`` atomically (a reader never sees half a file); failures are
-    ignored (the next process traces the program again)."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        temporary.write_bytes(payload)
-        os.replace(temporary, path)
-    except OSError:
-        pass
 
 
 def stored_jit(

@@ -1,0 +1,310 @@
+"""Appendix C's fit of the unfurling resistance (eq. (8)) to a ground-test record: each section's F_fr and K by least squares through the simulation, with their 1-sigma errors."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._engine.simulate import simulate_case
+from .._model.case import Case
+from .._runtime.keys import XLA_DEFAULTS
+from .._runtime.store import stored_jit
+from .groundtest import GROUND_TEST, check_ground_test_case
+
+# --------------------------------------------------------------------------------------
+# Least squares over the whole history.
+# --------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class FittedSection:
+    """The fitted unfurling resistance of one section, with standard errors."""
+
+    name: str
+    index: int
+    friction: float
+    friction_std: float
+    pressure_parameter: float
+    pressure_parameter_std: float
+
+
+@dataclasses.dataclass(frozen=True)
+class FitResult:
+    """The least-squares fit of F_fr and K to a measured ground test.
+
+    Attributes:
+        sections: one entry per section the data covers.
+        case: the case with the fitted values.
+        residual_rms: RMS of the position residuals (m).
+        rate_residual_rms: RMS of the rate residuals (m/s), or None without rates.
+        points: number of measured points used.
+        covariance: covariance of (F_fr, K) of the fitted sections, in that order
+            per section.
+        time, residuals: the position residuals x_model - x_measured (s, m).
+        converged: whether Levenberg-Marquardt met its tolerance.
+        iterations: solver steps taken.
+    """
+
+    sections: tuple[FittedSection, ...]
+    case: Case
+    residual_rms: float
+    rate_residual_rms: float | None
+    points: int
+    covariance: np.ndarray
+    time: np.ndarray
+    residuals: np.ndarray
+    converged: bool
+    iterations: int
+
+    def text(self, case_name: str, measurements: str) -> str:
+        """The fit for a person (``fit``): each section's F_fr and K with their
+        1-sigma errors, the residuals, and a warning if it did not converge."""
+        fit = self
+        lines: list[str] = []
+        lines.append(
+            f"case: {case_name}   measurements: {measurements} ({fit.points} points)"
+        )
+        lines.append(
+            "unfurling resistance, eq. (8), fitted by least squares (1-sigma errors):"
+        )
+        width = max(len(s.name) for s in fit.sections)
+        for s in fit.sections:
+            lines.append(
+                f"  {s.name:<{width}}  F_fr = {s.friction:11.5g} +- {s.friction_std:.3g} N"
+                f"   K = {s.pressure_parameter:11.5g} +- {s.pressure_parameter_std:.3g} s/m"
+            )
+        lines.append(f"position residual RMS: {fit.residual_rms:.4g} m")
+        if fit.rate_residual_rms is not None:
+            lines.append(f"rate residual RMS:     {fit.rate_residual_rms:.4g} m/s")
+        if not fit.converged:
+            lines.append(
+                f"warning: the fit did not converge in {fit.iterations} iterations"
+            )
+        return "\n".join(lines)
+
+    def to_json(self) -> dict:
+        """The ``deployjax fit --json`` object."""
+        return {
+            "sections": [
+                {
+                    "name": s.name,
+                    "friction": {"value": s.friction, "std": s.friction_std},
+                    "pressure_parameter": {
+                        "value": s.pressure_parameter,
+                        "std": s.pressure_parameter_std,
+                    },
+                }
+                for s in self.sections
+            ],
+            "residual_rms": self.residual_rms,
+            "points": self.points,
+        }
+
+
+def covered_sections(case: Case, x_max: float) -> list[int]:
+    """Indices of the sections whose unfurling the data reach (start < x_max)."""
+    lengths = np.asarray(case.parachute.lengths)
+    starts = np.cumsum(lengths) - lengths
+    return [i for i, start in enumerate(starts) if start < x_max]
+
+
+def _with_parameters(case: Case, indices, friction, pressure_parameter) -> Case:
+    def where(c):
+        return tuple(c.parachute.sections[i].friction for i in indices) + tuple(
+            c.parachute.sections[i].pressure_parameter for i in indices
+        )
+
+    values = tuple(friction) + tuple(pressure_parameter)
+    return eqx.tree_at(where, case, values)
+
+
+# Floors for the log-parametrisation of F_fr and K (a zero start cannot be scaled).
+_FRICTION_FLOOR = 1e-3  # N
+_PRESSURE_PARAMETER_FLOOR = 1e-7  # s/m
+
+
+class _Data(eqx.Module):
+    time: jax.Array
+    x: jax.Array
+    rate: jax.Array | None
+
+
+def _model(case, indices, data: _Data, physical):
+    n = len(indices)
+    fitted = _with_parameters(case, indices, physical[:n], physical[n:])
+    from .._engine.simulate import FORWARD_MODE
+
+    result = simulate_case(
+        fitted,
+        save_series=False,
+        dynamics=GROUND_TEST,
+        sample_times=data.time,
+        adjoint=FORWARD_MODE,
+    )
+    assert result.samples is not None  # (sample_times were given)
+    return result.samples.state[:, 0], result.samples.state[:, 1]
+
+
+def _residuals(case, indices, data: _Data, physical, weights):
+    return _weighted(data, weights, *_model(case, indices, data, physical))
+
+
+def _weighted(data: _Data, weights, model_x, model_rate):
+    """Model minus data, positions then (with rates) rates, each times its weight."""
+    position = (model_x - data.x) * weights[0]
+    if data.rate is None:
+        return position
+    return jnp.concatenate([position, (model_rate - data.rate) * weights[1]])
+
+
+# The fit compiles with XLA's default options, not the store's
+# `CPU_COMPILER_OPTIONS`: with the classic emitters' other rounding,
+# Levenberg-Marquardt stops at values 3e-9 (relative) away, and a fit should give
+# the same numbers whatever compiles it faster.
+@stored_jit(name="deployjax.fit_solve", cpu_options=XLA_DEFAULTS)
+def _solve(case, indices, data, start, weights, solver, max_steps):
+    import optimistix as optx
+
+    solution: optx.Solution = optx.least_squares(
+        lambda u, w: _residuals(case, indices, data, jnp.exp(u), w),
+        solver,
+        start,
+        args=weights,
+        max_steps=max_steps,
+        throw=False,
+    )
+    return solution.value, solution.result, solution.stats["num_steps"]
+
+
+@stored_jit(name="deployjax.fit_model", cpu_options=XLA_DEFAULTS)
+def _evaluate(case, indices, data, physical, weights):
+    """At ``physical`` (F_fr then K of the covered sections): the weighted residuals,
+    their Jacobian (forward mode), and the model's x(t) and rate at the data's
+    times, in one compiled program (called outside one, the simulation's loop
+    would be compiled again at every call)."""
+
+    def residuals(p):
+        model = _model(case, indices, data, p)
+        r = _weighted(data, weights, *model)
+        return r, (r, model)  # (differentiated, auxiliary)
+
+    jacobian, (r, (model_x, model_rate)) = jax.jacfwd(residuals, has_aux=True)(physical)
+    return r, jacobian, model_x, model_rate
+
+
+def _covariance(residuals, jacobian, physical) -> tuple[np.ndarray, np.ndarray]:
+    """``cov = s^2 (J^T J)^-1`` at the optimum, with ``s^2`` the residual variance,
+    and the standard errors (its diagonal's square roots)."""
+    r, jac = np.asarray(residuals), np.asarray(jacobian)
+    dof = max(len(r) - len(np.asarray(physical)), 1)
+    variance = float(r @ r) / dof
+    # Scale the columns first: F_fr (~10 N) and K (~1e-4 s/m) differ by orders of
+    # magnitude, and an unscaled J^T J is too ill-conditioned to invert accurately.
+    scale = np.abs(np.asarray(physical))
+    scaled = jac * scale[None, :]
+    covariance = variance * np.linalg.inv(scaled.T @ scaled) * np.outer(scale, scale)
+    return covariance, np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+
+
+def fit_resistance(
+    case: Case,
+    time,
+    x,
+    rate=None,
+    *,
+    max_steps: int = 100,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+) -> FitResult:
+    """Fit F_fr and K of every section the data cover to a measured ground test.
+
+    Minimises the squared differences between the ground-test simulation (eq. C1,
+    [`simulate_ground_test`][deployjax.simulate_ground_test]) and the measured positions
+    x(t) (and, when given, rates), over F_fr and K of each covered section at once. The
+    section parameters in ``case`` are the starting guesses. Levenberg-Marquardt
+    (optimistix) on log F_fr and log K, with forward-mode derivatives through the ODE
+    solve. Standard errors
+    come from the Jacobian at the optimum: ``cov = s^2 (J^T J)^-1`` with ``s^2`` the
+    residual variance. With rates, positions and rates are weighted by the inverse of
+    their residual RMS from a first, positions-only fit.
+    """
+    check_ground_test_case(case)
+    time = np.asarray(time, dtype=float)
+    x = np.asarray(x, dtype=float)
+    indices: Sequence[int] = covered_sections(case, float(np.max(x)))
+    n = len(indices)
+    names = [case.parachute.sections[i].name for i in indices]
+    data = _Data(
+        time=jnp.asarray(time),
+        x=jnp.asarray(x),
+        rate=None if rate is None else jnp.asarray(rate, dtype=float),
+    )
+    indices = tuple(indices)
+    floors = jnp.asarray([_FRICTION_FLOOR] * n + [_PRESSURE_PARAMETER_FLOOR] * n)
+    import optimistix as optx
+
+    solver: optx.LevenbergMarquardt = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+
+    start_physical = jnp.concatenate(
+        [
+            jnp.stack([case.parachute.sections[i].friction for i in indices]),
+            jnp.stack([case.parachute.sections[i].pressure_parameter for i in indices]),
+        ]
+    )
+    start = jnp.log(jnp.maximum(start_physical, floors))
+    weights = jnp.ones(2)
+    log_params, result, steps = _solve(
+        case, indices, data, start, weights, solver, max_steps
+    )
+    if rate is not None:
+        _, _, model_x, model_rate = _evaluate(
+            case, indices, data, jnp.exp(log_params), weights
+        )
+        position_rms = float(jnp.sqrt(jnp.mean((model_x - data.x) ** 2)))
+        rate_rms = float(jnp.sqrt(jnp.mean((model_rate - data.rate) ** 2)))
+        weights = jnp.asarray(
+            [1.0 / max(position_rms, 1e-12), 1.0 / max(rate_rms, 1e-12)]
+        )
+        log_params, result, more = _solve(
+            case, indices, data, log_params, weights, solver, max_steps
+        )
+        steps = steps + more
+
+    physical: jax.Array | np.ndarray = jnp.exp(log_params)
+    residuals, jacobian, model_x, model_rate = _evaluate(
+        case, indices, data, physical, weights
+    )
+    covariance, std = _covariance(residuals, jacobian, physical)
+    physical = np.asarray(physical)
+    model_x, model_rate = np.asarray(model_x), np.asarray(model_rate)
+    sections = tuple(
+        FittedSection(
+            name=names[j],
+            index=indices[j],
+            friction=float(physical[j]),
+            friction_std=float(std[j]),
+            pressure_parameter=float(physical[n + j]),
+            pressure_parameter_std=float(std[n + j]),
+        )
+        for j in range(n)
+    )
+    position_residuals = model_x - x
+    return FitResult(
+        sections=sections,
+        case=_with_parameters(case, indices, physical[:n], physical[n:]),
+        residual_rms=float(np.sqrt(np.mean(position_residuals**2))),
+        rate_residual_rms=None
+        if rate is None
+        else float(np.sqrt(np.mean((model_rate - np.asarray(rate)) ** 2))),
+        points=len(x),
+        covariance=covariance,
+        time=time,
+        residuals=position_residuals,
+        converged=bool(result == optx.RESULTS.successful),
+        iterations=int(steps),
+    )
