@@ -99,6 +99,7 @@ from ._model.weights import system_weight as system_weight
 from ._model.weights import system_weight_extrapolating as system_weight_extrapolating
 from ._plot.deployment import plot_deployment as plot_deployment
 from ._plot.deployment import plot_monte_carlo as plot_monte_carlo
+from ._runtime.cache import enable_cache as enable_cache
 from ._runtime.distributed import initialize_distributed as initialize_distributed
 from ._runtime.monitoring import store_statistics as store_statistics
 from ._runtime.store import StoredFunction as StoredFunction

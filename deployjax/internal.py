@@ -28,6 +28,8 @@ from ._model.weights import CALIBRATED_PACK_WEIGHT as CALIBRATED_PACK_WEIGHT
 from ._model.weights import MORTAR_WEIGHT_TABLE as MORTAR_WEIGHT_TABLE
 from ._model.weights import dynamic_pressure_at_start as dynamic_pressure_at_start
 from ._model.weights import main_pack_weight as main_pack_weight
+from ._runtime.cache import PATCHED_JAX_VERSION as PATCHED_JAX_VERSION
+from ._runtime.checks import checks_as_nan as checks_as_nan
 from ._runtime.distributed import local_environments as local_environments
 from ._runtime.distributed import run_local_processes as run_local_processes
 from ._runtime.files import _compile_lock as compile_lock

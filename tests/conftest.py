@@ -148,3 +148,11 @@ def pytest_collection_modifyitems(config, items):
             name = item.name
         item.add_marker(pytest.mark.xdist_group(name))
     items.sort(key=rank)
+
+
+def pytest_configure(config):
+    # The suite keeps its compiled programs on disk, as the command line does
+    # (deployjax.enable_cache; a library call never turns the cache on by itself).
+    import deployjax
+
+    deployjax.enable_cache()

@@ -117,6 +117,7 @@ def test_values_share_a_program_and_structures_do_not():
 _CHILD = """
 import json, sys
 import deployjax as dj
+dj.enable_cache()
 if sys.argv[1].startswith("small"):  # a small stored program: the store's mechanics
     import jax.numpy as jnp
     sys.path.insert(0, sys.argv[2])

@@ -151,9 +151,9 @@ def main(argv: list[str] | None = None) -> int:
             initialize_distributed()  # a DEPLOYJAX_* job: before any JAX work
         except ValueError as error:
             raise _BadInput(f"environment: {error}") from None
-        from .._runtime.cache import enable_compilation_cache
+        from .._runtime.cache import enable_cache
 
-        enable_compilation_cache()
+        enable_cache()
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning(args.command)
             return args.func(args)

@@ -2,15 +2,21 @@
 
 Two stores share one directory: JAX's persistent compilation cache (compiled XLA
 executables of plain jits: a new process skips compiling them) and, in its
-``exported/`` folder, deployjax's stored functions (`._store`: their compiled
+``exported/`` folder, deployjax's stored functions (`deployjax._runtime.store`: their compiled
 executables, so that a new process skips tracing and compiling). The
 directory is ``$DEPLOYJAX_CACHE_DIR``, else ``$XDG_CACHE_HOME/deployjax/jax``, else
 ``~/.cache/deployjax/jax``. Set ``DEPLOYJAX_NO_CACHE=1`` to turn both off.
 
-The command line turns the cache on at start. From Python, the first call of a
-stored function (e.g. `deployjax.simulate`) turns it on, unless
-``DEPLOYJAX_NO_CACHE`` is set or JAX's compilation cache is already configured
-(``jax_compilation_cache_dir``: then that one is used for executables).
+The command line turns both on at start (`enable_cache`, in ``main``). From
+Python nothing is kept on disk until ``deployjax.enable_cache()`` is called: a
+library call never changes the process's JAX configuration by itself.
+
+``_replace_damaged_entries`` wraps one private function of JAX
+(``jax._src.compilation_cache.get_executable_and_time``) so that a damaged cache
+entry is replaced instead of warned about in every later process. It is applied
+only on the JAX version it was written and tested against (`PATCHED_JAX_VERSION`,
+the version pinned in pyproject.toml); a test fails when the pinned version moves,
+so that the wrapper is checked again before it is used with another JAX.
 """
 
 import os
@@ -20,6 +26,12 @@ import jax
 
 #: Compilations shorter than this (s) are not written to the persistent cache.
 MIN_COMPILE_TIME = 0.2
+#: The JAX version whose private compilation-cache reader `_replace_damaged_entries`
+#: wraps; on any other version it changes nothing.
+PATCHED_JAX_VERSION = "0.10.2"
+
+#: The directory `enable_cache` turned on in this process (None: not turned on).
+_enabled: Path | None = None
 
 
 def compilation_cache_dir() -> Path:
@@ -35,9 +47,21 @@ def cache_disabled() -> bool:
     return os.environ.get("DEPLOYJAX_NO_CACHE", "") not in ("", "0")
 
 
-def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | None:
-    """Turn on JAX's persistent compilation cache; returns its directory, or None if
-    ``DEPLOYJAX_NO_CACHE`` is set or the directory cannot be created."""
+def enable_cache(path: str | os.PathLike | None = None) -> Path | None:
+    """Keep compiled programs on disk from now on in this process: turn on JAX's
+    persistent compilation cache and deployjax's store of traced programs.
+
+    The directory is ``path``, else ``$DEPLOYJAX_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/deployjax/jax``, else ``~/.cache/deployjax/jax``. This sets
+    JAX's ``jax_compilation_cache_dir`` (and its two thresholds) for the whole
+    process, which is why deployjax never calls it from a library function; the
+    ``deployjax`` command line calls it at start.
+
+    Returns:
+        The directory, or None (nothing changed) if ``DEPLOYJAX_NO_CACHE`` is set or
+        the directory cannot be created.
+    """
+    global _enabled
     if cache_disabled():
         return None
     directory = Path(path) if path is not None else compilation_cache_dir()
@@ -49,6 +73,7 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     _replace_damaged_entries()
+    _enabled = directory
     return directory
 
 
@@ -67,6 +92,8 @@ def _replace_damaged_entries() -> None:
     follows writes a good one. (A wrapper of ``compilation_cache``'s reader, the one
     function ``compiler._cache_read`` calls; if a JAX version lacks it, nothing is
     changed.)"""
+    if jax.__version__ != PATCHED_JAX_VERSION:
+        return
     try:
         from jax._src import compilation_cache
     except ImportError:
@@ -94,11 +121,8 @@ def _replace_damaged_entries() -> None:
 
 
 def store_directory() -> Path | None:
-    """The folder of traced programs (`._store`), or None when the caches are
-    off. Turns on the compilation cache first if nothing has configured one (a
-    stored program without a compiled executable would still compile)."""
-    if cache_disabled():
+    """The folder of traced programs (`deployjax._runtime.store`), or None when
+    `enable_cache` has not been called in this process or the caches are off."""
+    if _enabled is None or cache_disabled():
         return None
-    if not jax.config.jax_compilation_cache_dir and enable_compilation_cache() is None:  # type: ignore[attr-defined]
-        return None
-    return compilation_cache_dir() / "exported"
+    return _enabled / "exported"

@@ -13,7 +13,12 @@ as deployjax reports every failure, as a value. The primal simulation has no suc
 check (diffrax runs with ``throw=False`` and reports failures as a status).
 
 The mode is read when a check is traced, so it is set while deployjax's own code
-traces (`checks_as_nan`) and restored after. What a transformation traces after
+traces (`checks_as_nan`) and restored after. It is set by equinox's module global
+``equinox._errors.EQX_ON_ERROR`` because equinox offers no public scoped setting:
+its public configuration is the environment variable ``EQX_ON_ERROR``, read once
+when equinox is imported, which would change the checks of the user's own code
+too. The write is scoped (restored when the outermost block ends) and a test
+(tests/test_imports.py) fails if equinox stops reading that global. What a transformation traces after
 deployjax's function has returned (the transpose of reverse mode) is traced in the
 caller's mode; with the stack pinned in pyproject.toml a ``jax.grad`` of
 `deployjax.simulate_case` has no host callback either.
