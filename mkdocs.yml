@@ -91,6 +91,7 @@ nav:
   - Performance: performance.md
   - Verification: verification.md
   - Libraries: libraries.md
+  - Internals: internals.md
   - Notebooks:
       - Deployment dynamics: notebooks/deployment_dynamics.ipynb
       - Design optimization: notebooks/design_optimization.ipynb

@@ -91,3 +91,23 @@ def test_modules_and_functions_are_of_a_readable_size(package):
                 if length > MAX_FUNCTION_LINES:
                     long.append(f"{path}:{node.lineno} {node.name}: {length} lines")
     assert long == [], "\n".join(long)
+
+
+def test_the_internals_page_names_every_module():
+    # docs/internals.md is the map of deployjax's tree: a module it does not name
+    # is a room nobody can find.
+    page = (ROOT / "docs" / "internals.md").read_text()
+    missing = [
+        str(path.relative_to(ROOT))
+        for path in sorted((ROOT / "deployjax").rglob("*.py"))
+        if path.name not in ("__init__.py", "__main__.py") and path.name not in page
+    ]
+    missing += [
+        f"deployjax/{path.name}/"
+        for path in sorted((ROOT / "deployjax").iterdir())
+        if path.is_dir()
+        and path.name.startswith("_")
+        and path.name != "__pycache__"
+        and f"{path.name}/" not in page
+    ]
+    assert missing == [], missing

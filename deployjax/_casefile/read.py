@@ -2,7 +2,7 @@
 
 A case file has one table per module of the case, its keys the module's field names
 (see ``cases/default.toml``, the built-in default). The rules are the declarative
-tables of `_schema`; `_validate` checks each table against them (every problem a
+tables of `deployjax._casefile.schema`; `deployjax._casefile.validate` checks each table against them (every problem a
 `CaseError` naming the offending key by its path) and this module builds the case
 from the checked values. `_casewriter` writes a case back out.
 """

@@ -3,7 +3,7 @@
 A case file has one table per module of the case, its keys the module's field names
 (see ``cases/default.toml``, the built-in default). ``TABLES``, ``SECTION_KEYS``,
 ``ATMOSPHERE_MODELS``, ``OPTIMIZE_KEYS``, ``VARIABLE_KEYS`` and ``DISPERSION_KEYS``
-say which keys each table has, their types and their physical ranges; `_validate`
+say which keys each table has, their types and their physical ranges; `deployjax._casefile.validate`
 applies them. To add a parameter, add its field to the module and one line here.
 """
 

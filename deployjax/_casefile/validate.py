@@ -1,4 +1,4 @@
-"""Checking a case file's values against the rules of `_schema`.
+"""Checking a case file's values against the rules of `deployjax._casefile.schema`.
 
 Everything is checked before a case is built: unknown keys, missing keys, types (a
 boolean is not a number), finite numbers and physical ranges. Every problem is a

@@ -72,7 +72,7 @@ def _load_ground_test(args):
 
 
 def _check_outputs(files, *, inputs=(), plots=(), directories=()) -> None:
-    """The command's output options checked before any work (`._outputs`):
+    """The command's output options checked before any work (`deployjax._cli.outputs`):
     a problem is a one-line error, exit 2."""
     from .outputs import OutputError, check_outputs
 

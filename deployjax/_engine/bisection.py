@@ -5,7 +5,7 @@ A segment ends at the first of two events, the section's end (x = end) and a sta
 (rate = 0), located as the root of one condition, ``min(end - x, rate)``, which
 falls through zero at whichever comes first (`deployjax.simulate_case`). One
 scalar condition keeps the root finding and its implicit derivative scalar (no LAPACK
-call, so the compiled program can be stored, `._store`), but it has a kink where
+call, so the compiled program can be stored, `deployjax._runtime.store`), but it has a kink where
 the two are equal: Newton's method fails when both approach zero together (a stall
 just short of a section's end). Bisection of the step's bracket cannot fail, and run
 until the bracket is two units in the last place of the time wide it is as accurate

@@ -36,7 +36,7 @@ class _SnatchCarry(eqx.Module):
 
 class _StretchCarry(eqx.Module):
     """Elastic lines' part of the deployment's carry (`_Carry.stretch`): the hold
-    at line stretch and the loads from line stretch on (`._snatch`).
+    at line stretch and the loads from line stretch on (`deployjax._model.snatch`).
 
     Attributes:
         held: the pay-out is held at line stretch (the canopy in the bag).

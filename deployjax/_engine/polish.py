@@ -43,7 +43,7 @@ def _runge_kutta(state, t0, t1, args, substeps: int = 4):
 
 
 def _refine_minimum(args, minimum: "TensionMinimum"):
-    """Polish an interior minimum of T_V found by the tracker (`._tracking`).
+    """Polish an interior minimum of T_V found by the tracker (`deployjax._engine.tracking`).
 
     The cubic's estimate t* of the minimum's time is kept fixed (no gradient flows
     through it: at a minimum dT_V/dt = 0, the envelope theorem), the state is

@@ -100,7 +100,7 @@ class DeploymentResult(eqx.Module):
         samples: the state at requested times, or None when none were requested.
         line_stretch_time: when the lines came out of the bag (x reached the last
             section, the canopy) (s); NaN when the run did not get there, None
-            when the case has no ``[snatch]`` table (elastic lines, `._snatch`).
+            when the case has no ``[snatch]`` table (elastic lines, `deployjax._model.snatch`).
             With a one-section parachute, the time of full stretch.
         line_stretch_rate: the bag's speed away from the vehicle then (m/s); NaN
             or None likewise.

@@ -37,7 +37,7 @@ from .stretch import (
 # One diffrax solve serves every segment. The solve's ``args`` are ``(case,
 # segment, dynamics, in_snatch)``, and the functions below pick the segment's
 # equations with ``lax.cond``: the report's pay-out (eqs. 1-2), or a hold
-# (`._snatch`), the segment's ``hold``: at line stretch where the segment is
+# (`deployjax._model.snatch`), the segment's ``hold``: at line stretch where the segment is
 # ``held``, after full stretch in the scan's last steps (``in_snatch``, the scan's
 # step index). ``in_snatch`` is None without [snatch]. The hold's equations appear
 # once in the program for both holds, and the pay-out's are the report's alone.
@@ -161,7 +161,7 @@ def _tensions_and_rates(t, y, case, segment, dynamics):
 
 
 def _tracked_tension(t, y, args):
-    """For the tracker (`._tracking`): T_V and dT_V/dt, whose minimum is the run's;
+    """For the tracker (`deployjax._engine.tracking`): T_V and dT_V/dt, whose minimum is the run's;
     with elastic lines stacked with -T_b and -dT_b/dt, whose minimum is the largest
     line tension at the bag (read while the canopy pays out). In a hold T_V rises
     from line stretch, where the pay-out before it ended (its minimum there is

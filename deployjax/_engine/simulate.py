@@ -128,7 +128,7 @@ def _initial_carry(run: _Run) -> _Carry:
 
 
 # Traced with equinox's checks as NaN: a program that differentiates it has no host
-# callback, so that the persistent cache keeps it (`._checks`).
+# callback, so that the persistent cache keeps it (`deployjax._runtime.checks`).
 @checks_as_nan()
 def simulate_case(
     case: Case,
@@ -228,7 +228,7 @@ def simulate_case(
     )
 
 
-#: Jitted, with the traced program kept on disk per case structure (`._store`).
+#: Jitted, with the traced program kept on disk per case structure (`deployjax._runtime.store`).
 _simulate_jit = StoredFunction(simulate_case, name="deployjax.simulate")
 
 

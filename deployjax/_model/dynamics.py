@@ -41,7 +41,7 @@ class Segment(eqx.Module):
         burning: whether the rocket (if any) is thrusting.
         held: with elastic lines (a ``[snatch]`` table), whether the pay-out is
             held at line stretch (the canopy in the bag): the lines are then the
-            spring of ``hold`` (`._snatch`); None without elastic lines.
+            spring of ``hold`` (`deployjax._model.snatch`); None without elastic lines.
         hold: the spring of a hold at line stretch (`Hold`); None likewise.
     """
 
@@ -100,7 +100,7 @@ class Forces(eqx.Module):
         line_tension: T_V, tension at the vehicle attachment point, eq. (4) (N).
         bag_tension: T_b, the line tension at the bag: ``m' xdot^2 + F_re`` at the
             bag mouth (eq. A3) while the pack pays out, the stretched lines'
-            tension while it is held (`._snatch`) (N).
+            tension while it is held (`deployjax._model.snatch`) (N).
     """
 
     unfurled_mass: FloatScalar

@@ -4,7 +4,7 @@ equinox's checks (``eqx.error_if``) lower to a host callback that raises, and
 lineax checks every *tangent* linear solve that way whatever its caller asks
 (optimistix's implicit derivative of an event time is one). An executable with a
 host callback refers to Python objects of its process: neither the program store
-(`._store`) nor JAX's persistent compilation cache can keep it, so a program that
+(`deployjax._runtime.store`) nor JAX's persistent compilation cache can keep it, so a program that
 differentiates the simulation, deployjax's own or one a user writes with
 ``jax.jit(jax.jacfwd(...))``, would be traced and compiled again by every process.
 In the ``"nan"`` mode (equinox's ``EQX_ON_ERROR=nan``) a failed check gives NaN

@@ -55,8 +55,8 @@ def result_jacobian(
         ``(values, jacobian, status)``: ``{output: value}``, ``{output: {path:
         d output / d parameter}}`` and the run's status code, by forward-mode
         differentiation through the simulation, one direction per parameter
-        (`._tangent`: compiled once per case structure, shared with optimize's
-        design questions and kept across processes, `._store`).
+        (`deployjax._engine.tangent`: compiled once per case structure, shared with optimize's
+        design questions and kept across processes, `deployjax._runtime.store`).
     """
     if paths is None:
         paths = reported_paths(case)
