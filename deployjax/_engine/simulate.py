@@ -58,7 +58,7 @@ def _adjoints() -> dict:
 
 def __getattr__(name: str):
     # FORWARD_MODE and REVERSE_MODE (diffrax adjoints) are made when first asked
-    # for: importing diffrax (0.2 s) is left to the processes that trace.
+    # for: importing diffrax is left to the processes that trace.
     if name in ("FORWARD_MODE", "REVERSE_MODE"):
         return _adjoints()[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
@@ -320,7 +320,6 @@ def padded_length(points: int) -> int:
     """The number of sample times `simulate` compiles for ``points`` of them: the
     next power of two, at least 256. Requests of different lengths (the time grids
     of ground-test recordings) then share one compiled program per power of two,
-    where each length compiled its own (7-15 s each in the test suite's profile on
-    a 2-core machine). The ground-test fit calls `simulate_case` on its data as
+    where each length would compile its own. The ground-test fit calls `simulate_case` on its data as
     given, unpadded."""
     return max(256, 1 << (points - 1).bit_length())

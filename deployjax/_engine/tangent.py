@@ -5,9 +5,8 @@ the one compiled program behind every derivative deployjax and optimize report.
 `optimize`'s design questions (minimum designs, the optimizer, the trade study) take
 their margins' derivatives from the same program (``optimize._evaluator``): for one
 case structure a process, or the store (`deployjax._runtime.store`) across processes, compiles it
-once for all of them. One tangent traces and compiles in about two thirds of the
-time of ``jax.jacfwd``'s batch of ~30 (which vmaps the solver's loops), and a call
-takes about 2 ms on a CPU.
+once for all of them. One tangent traces and compiles faster than ``jax.jacfwd``'s
+batch of one per parameter (which vmaps the solver's loops; docs/performance.md).
 """
 
 from __future__ import annotations

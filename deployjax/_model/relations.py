@@ -19,8 +19,8 @@ from .constants import STANDARD_GRAVITY
 
 # The public functions do their arithmetic on arrays (`_arrays`) or in unannotated
 # helpers: arithmetic on FloatScalarLike (a union of Python numbers and every
-# array-like) would be typed as that of any ArrayLike, complex numbers included, and
-# checking it cost mypy tens of seconds per expression.
+# array-like) would be typed as that of any ArrayLike, complex numbers included,
+# which mypy is very slow to check.
 
 __all__ = [
     "EjectionBalance",

@@ -26,7 +26,7 @@ def unfurling_resistance(
         pressure_parameter: K (s/m).
     """
     # Arrays first: mypy types arithmetic on FloatScalarLike as that of any ArrayLike
-    # (complex numbers included), and checking this line took it 20 s.
+    # (complex numbers included), which is very slow to check.
     rate, ambient_pressure, bag_area, friction, pressure_parameter = (
         jnp.asarray(value)
         for value in (rate, ambient_pressure, bag_area, friction, pressure_parameter)

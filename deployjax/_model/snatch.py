@@ -11,8 +11,8 @@ mass is carried with the vehicle, as the report carries the unfurled parachute.
 tension ``T_b = m' xdot^2 + F_re`` (eq. A3) and the lines' elongation is
 ``e = T_b l / EA``. The elongation changes by pay-out, which acts as a dashpot in
 series with the spring: it relaxes on the time scale ``tau = (dT_b/dxdot) / k``
-(``k = EA / l``), 0.1-6 ms on the built-in cases, against hundreds of ms for the
-deployment. deployjax takes that relaxation as instantaneous (quasi-static pay-out):
+(``k = EA / l``), milliseconds on the built-in cases, against tenths of a second
+for the deployment. deployjax takes that relaxation as instantaneous (quasi-static pay-out):
 the bag moves with the pay-out, eqs. (1)-(2) as in the report, and the elongation
 (mm to cm) is left out of the kinematics. ``docs/model.md`` compares this with the
 relaxation resolved (``tests/test_snatch.py`` integrates it with scipy's Radau).

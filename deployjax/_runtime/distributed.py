@@ -13,8 +13,8 @@ line calls `initialize_distributed` first thing, which reads:
 (`run_local_processes`): one process per share of the CPUs, each pinned to
 its share. On a CPU, XLA runs the thunks of one computation concurrently on a
 thread pool as large as the process's CPUs, and for the simulation's small
-per-step kernels the hand-offs between cores cost more than they gain (measured in
-the "Benchmarks" of docs/performance.md); processes pinned to their own cores do not
+per-step kernels the hand-offs between cores cost more than they gain (see
+docs/performance.md); processes pinned to their own cores do not
 share anything but the final gather.
 
 On CPU the processes talk through the gloo collectives. From Python, call

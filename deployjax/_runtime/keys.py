@@ -22,9 +22,9 @@ _LAPACK = re.compile(r"custom_call @lapack_")
 
 #: XLA's options for the programs compiled for a CPU, unless a function asks for
 #: others (``cpu_options``). XLA's newer "fusion emitters" (its MLIR code
-#: generation for fused loops) take 35-45% of the compile time of the simulation
-#: and of its tangent on a 2-core CPU; with the classic emitters the simulation
-#: runs at the same speed and the tangent 0.2-0.4 ms slower (docs/performance.md,
+#: generation for fused loops) take a large share of the compile time of the
+#: simulation and of its tangent, and the classic emitters run them about as fast
+#: (docs/performance.md,
 #: "XLA's classic emitters for the single-case programs"). The simulation's
 #: results are the same bit for bit; derivatives move in their last bits (up to
 #: 3e-15 relative), the rounding of another fusion. The Monte-Carlo batches and

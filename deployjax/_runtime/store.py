@@ -184,8 +184,8 @@ class StoredFunction:
         """The program for these arguments as a function of new values of the
         first ``count`` of them (each one array, of the same shape and dtype), the
         others fixed: ``bind(2, a, b, case)(a2, b2)`` is ``self(a2, b2, case)``
-        without finding the program again (about 3.7 ms a call on a 2-core CPU:
-        partitioning, flattening and hashing the arguments), for the many calls
+        without finding the program again (no partitioning, flattening and hashing
+        of the arguments at each call), for the many calls
         of a root finding or an optimizer. None when no program can be kept for
         these arguments (call the function itself then)."""
         if not all(eqx.is_array(args[i]) for i in range(count)):

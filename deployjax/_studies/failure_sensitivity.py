@@ -71,9 +71,8 @@ def _smooth_chunk(
 ):
     """The chunk's sums and their Jacobian in x, by forward mode (one tangent per
     parameter, batched with the samples): for the few parameters of a design or a
-    sensitivity study it compiles in half the time of reverse mode and runs about
-    five times faster (measured: 15 s and 9 ms against 30 s and 51 ms for one
-    parameter and 256 draws), with the same values."""
+    sensitivity study it compiles faster than reverse mode and runs faster
+    (docs/performance.md), with the same values."""
     key = jax.random.wrap_key_data(key_data)
     total = _smooth_total(
         x, paths, indices, weights, key, case, lows, highs, smoothing, modes
