@@ -1,11 +1,14 @@
 """The design constraints of a deployment system, as margins (>= 0: satisfied)."""
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
 from deployjax import (
     Case,
     DeploymentResult,
+    FloatScalar,
     Status,
     reaction_load,
     simulate,
@@ -43,15 +46,31 @@ def constraints_of(case: Case) -> tuple[str, ...]:
     return (*CONSTRAINTS, SNATCH_CONSTRAINT)
 
 
+class RunResults(NamedTuple):
+    """The results of a run that `margins_from_result` reads, and no others: what
+    `optimize._evaluator` builds from the simulation's outputs and their tangents
+    (traced values) instead of a whole `deployjax.DeploymentResult`."""
+
+    status: Status
+    min_tension: FloatScalar
+    rate_at_end: FloatScalar
+    deployed_length: FloatScalar
+    deployment_time: FloatScalar
+    #: With a ``[snatch]`` table; else None.
+    snatch_load: FloatScalar | None = None
+
+
 def reaction_load_margin(case: Case) -> jax.Array:
     """``constraints.max_reaction_load`` - the peak reaction load on the vehicle,
     eq. (9) (N): the one margin that needs no simulation."""
     return case.constraints.max_reaction_load - reaction_load(case)
 
 
-def margins_from_result(case: Case, result: DeploymentResult) -> dict[str, jax.Array]:
+def margins_from_result(
+    case: Case, result: DeploymentResult | RunResults
+) -> dict[str, jax.Array]:
     """The margins of [`constraint_margins`][optimize.constraint_margins] from a
-    simulation of ``case``."""
+    simulation of ``case`` (its result, or the fields of it that they read)."""
     constraints = case.constraints
     reached = result.status == Status.full_stretch
     total_length = case.parachute.total_length

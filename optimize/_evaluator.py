@@ -12,14 +12,12 @@ small program of their own, given the results' tangent (the chain rule). A proce
 that asks several questions of one case structure (several systems' designs,
 sensitivities and then a minimum design) compiles the simulation once, and the store
 keeps it for the next process. A Jacobian is one call per direction: one tangent
-traces and compiles in about two thirds of the time of ``jax.jacfwd``'s batch of
-them (which vmaps the solver's loops), and a minimum design needs the full Jacobian
-once, at its answer.
+traces and compiles faster than ``jax.jacfwd``'s batch of them, which vmaps the
+solver's loops (see docs/performance.md), and a minimum design needs the full
+Jacobian once, at its answer.
 """
 
 from __future__ import annotations
-
-from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -33,7 +31,7 @@ from deployjax import (
 )
 from deployjax.internal import BoundCalls, ResultTangent
 
-from ._constraints import constraints_of, margins_from_result
+from ._constraints import RunResults, constraints_of, margins_from_result
 from ._objective import objective
 
 
@@ -51,10 +49,12 @@ def _margins(values, direction, results, result_tangent, status, case, paths, na
 
     def outputs(values, results):
         designed = set_parameters(case, dict(zip(paths, values, strict=True)))
-        result = SimpleNamespace(
-            status=status_from_code(status), **dict(zip(names, results, strict=True))
+        by_name = dict(zip(names, results, strict=True))
+        result = RunResults(
+            status_from_code(status),
+            **{f: by_name[f] for f in RunResults._fields[1:] if f in by_name},
         )
-        margins = margins_from_result(designed, result)  # type: ignore[arg-type]
+        margins = margins_from_result(designed, result)
         return jnp.stack(
             [objective(designed), *(margins[c] for c in constraints_of(designed))]
         )
@@ -116,14 +116,22 @@ class Evaluator:
         direction[self.index(path)] = scale
         return self(values, direction)
 
-    def jacobian(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The outputs and d output / d parameter for every path: an
-        ``(len(outputs), len(paths))`` array, one call per path."""
+    def jacobian(
+        self,
+        values: np.ndarray,
+        paths: tuple[str, ...] | None = None,
+        scales: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """The outputs, d output / d parameter along each of ``paths`` (default:
+        every path) times its scale (default 1), an ``(len(outputs), len(paths))``
+        array, one call per path; and the run's values (as `__call__`)."""
+        paths = self.paths if paths is None else paths
+        scales = np.ones(len(paths)) if scales is None else scales
         columns = []
-        for path in self.paths:
-            out, tangent, _ = self.along(values, path)
+        for path, scale in zip(paths, scales, strict=True):
+            out, tangent, nominal = self.along(values, path, scale)
             columns.append(tangent)
-        return out, np.stack(columns, axis=1)
+        return out, np.stack(columns, axis=1), nominal
 
     def precompile(self) -> None:
         """Trace the program now and compile it in a background thread

@@ -108,7 +108,7 @@ class _Margins:
 
     def jacobian(self, value: float) -> dict[str, dict[str, float]]:
         """d margin / d parameter at ``value``, by margin and path."""
-        _, jacobian = self.evaluator.jacobian(
+        _, jacobian, _ = self.evaluator.jacobian(
             self.evaluator.with_values({self.variable: value})
         )
         paths, outputs = self.evaluator.paths, self.evaluator.outputs
@@ -236,14 +236,7 @@ def minimum_design(
 
     points = list(np.geomspace(low, high, grid))
     met = np.array([[evaluate(v)[c] >= 0 for c in constraints] for v in points])
-    chosen: tuple[str, ...] | None = None
-    for size in range(len(constraints), 0, -1):
-        for subset in itertools.combinations(range(len(constraints)), size):
-            if met[:, subset].all(axis=1).any():
-                chosen = tuple(constraints[i] for i in subset)
-                break
-        if chosen:
-            break
+    chosen = _largest_met(met, constraints)
     if chosen is None:
         return MinimumDesign(
             system,
@@ -260,47 +253,14 @@ def minimum_design(
         )
     indices = [constraints.index(c) for c in chosen]
     first = int(np.argmax(met[:, indices].all(axis=1)))
-    if first == 0:
-        value, binding = points[0], "lower_bound"
-        short_of_it = value
-    else:
-        value, after = points[first - 1], points[first]
-        # A margin need not change sign once between two grid points (a drogue that
-        # just fails to stall crawls to the time limit: its deployment time is
-        # long there, short on either side), so the largest root is checked and the
-        # search goes on above it until every constraint holds at the answer.
-        while any(evaluate(value)[c] < 0 for c in chosen):
-            brackets = {
-                name: illinois(
-                    # (mypy cannot infer a lambda with a default argument here.)
-                    lambda v, name=name: evaluate(v)[name],  # type: ignore[misc]
-                    value,
-                    after,
-                    evaluate(value)[name],
-                    evaluate(after)[name],
-                    xtol=xtol * after,
-                )
-                for name in chosen
-                if evaluate(value)[name] < 0
-            }
-            binding = max(brackets, key=lambda name: brackets[name][1])
-            short_of_it, value = brackets[binding]  # the bracket's feasible end
+    value, binding, short_of_it = _root(evaluate, chosen, points, first, xtol)
     margins = evaluate(value)
     violated = tuple(c for c in constraints if margins[c] < 0)
     derivatives: dict[str, float] = {}
     if sensitivities and binding != "lower_bound":
-        # The derivatives of the binding margin on the side where it is continuous
-        # up to the root. For full stretch that is the short side: the deployed
-        # length minus the total length, continuous whether the run that falls short
-        # stalls or meets the time limit. The reached side's rate at full stretch
-        # jumps at a time-limit threshold (a run that just makes it arrives at speed),
-        # so its derivatives there are not those of the root (1 % off, measured).
+        # Of the binding margin on the side where it is continuous up to the root.
         at = short_of_it if binding == "full_stretch" else value
-        by_path = evaluate.jacobian(at)[binding]
-        slope = by_path[variable]
-        derivatives = {
-            path: -d / slope for path, d in by_path.items() if path != variable
-        }
+        derivatives = _sensitivities(evaluate, binding, at)
     return MinimumDesign(
         system=system,
         variable=variable,
@@ -314,3 +274,68 @@ def minimum_design(
         evaluations=len(evaluate.cache),
         bounds_source=bounds_source,
     )
+
+
+def _largest_met(
+    met: np.ndarray, constraints: tuple[str, ...]
+) -> tuple[str, ...] | None:
+    """The largest combination of ``constraints`` that some grid point meets
+    (``met``: point by constraint), the first of its size; None if none is met."""
+    for size in range(len(constraints), 0, -1):
+        for subset in itertools.combinations(range(len(constraints)), size):
+            if met[:, subset].all(axis=1).any():
+                return tuple(constraints[i] for i in subset)
+    return None
+
+
+def _root(
+    evaluate: _Margins,
+    chosen: tuple[str, ...],
+    points: list[float],
+    first: int,
+    xtol: float,
+) -> tuple[float, str, float]:
+    """The smallest value that meets every constraint of ``chosen``, ``first``
+    being the first grid point that does: the value, the binding constraint and
+    the bracket's infeasible end (the value itself at the lower bound)."""
+    if first == 0:
+        return points[0], "lower_bound", points[0]
+    value, after = points[first - 1], points[first]
+    binding = chosen[0]
+    short_of_it = value
+    # A margin need not change sign once between two grid points (a drogue that
+    # just fails to stall crawls to the time limit: its deployment time is
+    # long there, short on either side), so the largest root is checked and the
+    # search goes on above it until every constraint holds at the answer.
+    while any(evaluate(value)[c] < 0 for c in chosen):
+        brackets = {
+            name: illinois(
+                # (mypy cannot infer a lambda with a default argument here.)
+                lambda v, name=name: evaluate(v)[name],  # type: ignore[misc]
+                value,
+                after,
+                evaluate(value)[name],
+                evaluate(after)[name],
+                xtol=xtol * after,
+            )
+            for name in chosen
+            if evaluate(value)[name] < 0
+        }
+        binding = max(brackets, key=lambda name: brackets[name][1])
+        short_of_it, value = brackets[binding]  # the bracket's feasible end
+    return value, binding, short_of_it
+
+
+def _sensitivities(evaluate: _Margins, binding: str, at: float) -> dict[str, float]:
+    """d value / d parameter of the root of the margin ``binding``, by the implicit
+    function theorem, from the margin's derivatives at ``at``: the root itself, or
+    for ``full_stretch`` the bracket's short end. The short side's margin (the
+    deployed length minus the total length) is continuous up to the root whether
+    the run that falls short stalls or meets the time limit; the reached side's rate
+    at full stretch jumps at a time-limit threshold (a run that just makes it
+    arrives at speed), so its derivatives there are not those of the root."""
+    by_path = evaluate.jacobian(at)[binding]
+    slope = by_path[evaluate.variable]
+    return {
+        path: -d / slope for path, d in by_path.items() if path != evaluate.variable
+    }
