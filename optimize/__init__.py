@@ -22,8 +22,8 @@ from ._plot import plot_convergence as plot_convergence
 from ._plot import plot_designs as plot_designs
 from ._plot import plot_sweep as plot_sweep
 from ._plot import plot_weights as plot_weights
-from ._robust import ROBUST_CONSTRAINTS as ROBUST_CONSTRAINTS
-from ._robust import ChanceConstraint as ChanceConstraint
+from ._problem import ROBUST_CONSTRAINTS as ROBUST_CONSTRAINTS
+from ._problem import ChanceConstraint as ChanceConstraint
 from ._trade import SWEEPS as SWEEPS
 from ._trade import Sweep as Sweep
 from ._trade import TradeStudy as TradeStudy

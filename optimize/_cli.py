@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from ._robust import MAX_DRAWS, MAX_VERIFICATION_SAMPLES
+from ._problem import MAX_DRAWS, MAX_VERIFICATION_SAMPLES
 
 
 def _probability(text: str) -> float:
@@ -25,7 +25,7 @@ def _chance(args):
     """The ChanceConstraint of --failure-probability and its options, or None."""
     if args.failure_probability is None:
         return None
-    from ._robust import ChanceConstraint
+    from ._problem import ChanceConstraint
 
     return ChanceConstraint(
         args.failure_probability,

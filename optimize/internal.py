@@ -2,10 +2,8 @@
 ``equinox.internal``): no promise of stability."""
 
 from ._evaluator import Evaluator as Evaluator
+from ._problem import AbstractProblem as AbstractProblem
 from ._problem import DesignProblem as DesignProblem
-from ._problem import _design_coordinates as design_coordinates
-from ._problem import _design_values as design_values
-from ._robust import RobustProblem as RobustProblem
-
-# The renamed private names are re-exported through __all__ (ruff keeps them).
-__all__ = ["design_coordinates", "design_values"]
+from ._problem import RobustProblem as RobustProblem
+from ._problem import design_coordinates as design_coordinates
+from ._problem import design_values as design_values

@@ -1,0 +1,145 @@
+"""One solve of the design problem: the augmented Lagrangian's steps until they
+terminate, then the polish and the verification of the design (the module
+docstring of `optimize._optimizer`)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from .._bracket import illinois
+from .._objective import objective
+from .._problem import AbstractProblem
+from ._lagrangian import AugmentedLagrangian
+from ._result import Iteration
+from ._state import Options, init, step, terminate
+
+#: Scaled margin the polish aims at (a hair inside the feasible side).
+_POLISH_TARGET = 1e-8
+
+
+def feasible(margins: Mapping[str, float]) -> bool:
+    return all(m >= 0 for m in margins.values())
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Solution:
+    """The end of a solve.
+
+    Attributes:
+        z: the design (verified).
+        margins: its verified margins.
+        history: every iteration so far (of earlier solves too).
+        lagrangian: the augmented Lagrangian the solve ended with (a warm start).
+        termination: why it stopped (a key of `optimize.TERMINATIONS`).
+    """
+
+    z: np.ndarray
+    margins: dict[str, float]
+    history: tuple[Iteration, ...]
+    lagrangian: AugmentedLagrangian
+    termination: str
+
+
+def solve(
+    problem: AbstractProblem,
+    z: np.ndarray,
+    options: Options,
+    history: Sequence[Iteration] = (),
+    warm: AugmentedLagrangian | None = None,
+) -> Solution:
+    """Augmented Lagrangian, polish and verification from z, after the iterations
+    ``history``; ``warm``: start from the multipliers and penalty a previous solve
+    ended with."""
+    state = init(problem, z, options, history, warm)
+    while True:
+        done, termination = terminate(state, options)
+        if done:
+            break
+        state = step(problem, state, options)
+    assert termination is not None
+    z = polish(problem, state.z, state.lagrangian.multipliers)
+    iterations = state.history[state.first :]
+    z, margins = _verified(problem, z, state.best_feasible, iterations)
+    return Solution(z, margins, state.history, state.lagrangian, termination)
+
+
+def _verified(problem: AbstractProblem, z, best_feasible, iterations):
+    """The design to report and its verified margins: z if the simulation confirms
+    it feasible (or a lighter feasible iterate); else the point nearest z towards
+    the best feasible iterate that passes; else (nothing feasible) the iterate that
+    violates the fewest constraints, then the least."""
+    margins = problem.verify(z)
+    if feasible(margins) and best_feasible is not None:
+        # Keep the polished design unless a feasible iterate was lighter.
+        lightest, z_lightest = best_feasible
+        if lightest < float(objective(problem.designed_case(z))) * (1 - 1e-9):
+            z, margins = z_lightest, problem.verify(z_lightest)
+    if not feasible(margins) and best_feasible is not None:
+        z = _bisect_to_feasible(problem, z, best_feasible[1])
+        margins = problem.verify(z)
+    elif not feasible(margins):
+        # Infeasible within the bounds: report the iterate that violates the fewest
+        # constraints (then the least), which says which constraints conflict.
+        def badness(item: Iteration):
+            scaled = problem.scaled(item.margins)
+            return (int(np.sum(scaled < 0)), float(np.sum(np.maximum(0.0, -scaled))))
+
+        closest = min(iterations, key=badness)
+        if badness(closest) < badness(iterations[-1]):
+            z = problem.coordinates([closest.design[p] for p in problem.paths])
+            margins = problem.verify(z)
+    return z, margins
+
+
+def polish(
+    problem: AbstractProblem, z: np.ndarray, multipliers: np.ndarray
+) -> np.ndarray:
+    """Gauss-Newton projection of z onto the active constraints."""
+    f, g, _, dg, _ = problem.evaluate(z)
+    scaled = g / problem.scales
+    active = (multipliers > 0) | (np.abs(scaled) < 1e-2)
+    if not active.any():
+        return z
+    for _ in range(8):
+        residual = scaled[active] - _POLISH_TARGET
+        if np.all(np.abs(residual) < 1e-10):
+            break
+        free = (z > 1e-12) & (z < 1 - 1e-12)
+        if not free.any():
+            free = np.ones_like(z, bool)
+        jacobian = (dg / problem.scales[:, None])[active][:, free]
+        step = -np.linalg.pinv(jacobian) @ residual
+        candidate = np.array(z)
+        candidate[free] = np.clip(z[free] + step, 0.0, 1.0)
+        f_new, g_new, _, dg_new, _ = problem.evaluate(candidate)
+        if not np.all(np.isfinite([f_new, *g_new])):
+            break
+        z, g, dg = candidate, g_new, dg_new
+        scaled = g / problem.scales
+    return z
+
+
+def _bisect_to_feasible(
+    problem: AbstractProblem, z: np.ndarray, feasible_end: np.ndarray
+) -> np.ndarray:
+    """The point nearest z on the segment z -> feasible_end that passes the
+    verification: bracketing root finding (Illinois) on the smallest scaled margin
+    along the segment, ended at a feasible point within 1e-6 of the boundary."""
+
+    def worst(t):
+        margins = problem.verify(z + t * (feasible_end - z))
+        return min(
+            margins[c] / s
+            for c, s in zip(problem.constraints, problem.scales, strict=True)
+        )
+
+    f_low, f_high = worst(0.0), worst(1.0)  # 1: the feasible end
+    if f_low >= 0 or f_high < 0:
+        return z if f_low >= 0 else feasible_end
+    _, high = illinois(
+        worst, 0.0, 1.0, f_low, f_high, xtol=1e-9, ftol=1e-6, iterations=40
+    )
+    return z + high * (feasible_end - z)
