@@ -1,8 +1,15 @@
 """Helpers shared by the sections of ``benchmarks/run.py``: spreads of repeated
-measurements, timing, the machine's description, child processes and cases."""
+measurements, timing, the machine's description, child processes and cases, the
+quick mode's caches, and the one accessor of deployjax's private names
+(:func:`_private`)."""
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import hashlib
+import importlib
+import importlib.util
 import json
 import os
 import platform
@@ -31,6 +38,23 @@ TARGETS = {
     "trade_cold_s": 30.0,
     "memory_1e6_gib": 2.0,
 }
+
+
+#: The names the benchmarks need that deployjax has no public (or
+#: ``deployjax.internal``) name for: name -> (module, attribute). The one place
+#: their private paths are written (``tests/test_lint.py`` keeps private imports out
+#: of the benchmarks; a move of deployjax's modules is fixed here).
+PRIVATE = {
+    # The command line's JSON of a result (`deployjax simulate --json`'s output),
+    # timed as a stage of the cold start.
+    "result_json": ("deployjax._cli", "_result_json"),
+}
+
+
+def _private(name: str):
+    """The private object ``name`` of `PRIVATE` (imported when asked for)."""
+    module, attribute = PRIVATE[name]
+    return getattr(importlib.import_module(module), attribute)
 
 
 def log(message: str) -> None:
@@ -131,9 +155,31 @@ def device_key(info: dict) -> str:
     return f"{info['platform']}: {info['device_kind']}"
 
 
-def deployjax_command() -> list[str]:
-    exe = shutil.which("deployjax")
+def deployjax_command(ctx=None) -> list[str]:
+    """The installed ``deployjax`` command; in a quick run (``ctx.quick``), or where
+    none is installed, this interpreter's ``python -m deployjax`` (the deployjax
+    that this process imports, whatever an installed script points at)."""
+    exe = None if ctx is not None and ctx.quick else shutil.which("deployjax")
     return [exe] if exe else [sys.executable, "-m", "deployjax"]
+
+
+#: Said of the figures that a quick run takes with the caches it inherits.
+QUICK_CACHE_NOTE = (
+    "quick run: with the cache this process inherits (warm), not an empty one"
+)
+
+
+@contextlib.contextmanager
+def empty_cache(ctx):
+    """The environment changes of a child that should start with an empty
+    compilation cache: a new temporary ``DEPLOYJAX_CACHE_DIR`` (removed after).
+    In a quick run none: the child inherits this process's cache, warm after the
+    first run, so that a quick run compiles nothing it compiled before."""
+    if ctx.quick:
+        yield {}
+        return
+    with tempfile.TemporaryDirectory() as directory:
+        yield {"DEPLOYJAX_CACHE_DIR": directory, "DEPLOYJAX_NO_CACHE": None}
 
 
 def run_process(argv, env_changes=None, timeout=1800) -> dict:
@@ -178,6 +224,39 @@ def parse_json(text: str):
         return json.loads(text)
     except ValueError:
         return None
+
+
+@functools.cache
+def source_digest(module: str) -> str:
+    """A digest of the source that the programs of :func:`jitted` of the benchmark
+    ``module`` depend on: that module's, ``gradient.py`` (the optimizer's
+    objective), ``_common.py`` and optimize's (the store's key holds deployjax's
+    own)."""
+    digest = hashlib.sha256()
+    spec = importlib.util.find_spec("optimize")
+    paths = [HERE / f"{name}.py" for name in sorted({module, "gradient", "_common"})]
+    for folder in (spec.submodule_search_locations or []) if spec else []:
+        paths += sorted(Path(folder).rglob("*.py"))
+    for path in paths:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def jitted(ctx, fn, name: str, jit=None):
+    """``jit(fn)`` (default ``jax.jit``): one of the benchmark's own programs,
+    ``name`` ``"MODULE.what"``. In a quick run a `deployjax.stored_jit` of it
+    instead, named by ``name`` and :func:`source_digest`: a later quick run loads
+    the program from the store instead of tracing and compiling it again (its
+    first call's time is then a load)."""
+    import jax
+
+    if not ctx.quick:
+        return (jit or jax.jit)(fn)
+    import deployjax as dj
+
+    module = name.split(".")[0]
+    return dj.stored_jit(fn, name=f"benchmarks.{name}.{source_digest(module)}")
 
 
 def dispersed_case():

@@ -1,7 +1,8 @@
 """The classic approach: one deployment at a time with scipy's ``solve_ivp``.
 
-The model is the independent reference of ``tests/reference.py`` (its right-hand
-side ``_rhs`` and tension ``_tension``; it does not import deployjax). The loop is
+The model is the independent reference of ``tests/reference.py``, in the
+benchmarks' own copy ``_scipy_reference.py`` (its right-hand side ``_rhs`` and
+tension ``_tension``; it does not import deployjax). The loop is
 written the way such codes usually are: per sample, one ``solve_ivp`` call per
 segment (a section, or the rocket's burn), restarted at the terminal events
 "x reaches the section's end" and "the rate falls to zero" and at burnout, and the
@@ -11,23 +12,32 @@ the dense output next to the smallest one. This computes what deployjax computes
 reference's own ``reference_simulate`` also scans T_V on a grid of
 ``TENSION_GRID`` points per segment, which a production loop would not do (it is
 timed separately to show its share).
+
+Run alone, ``python benchmarks/classic.py [--quick] [-n N]`` times both on the
+default case (``deployjax/cases/default.toml``, read as TOML: no deployjax) and
+prints a JSON line of their figures; the scipy section of ``run.py`` is the
+benchmark proper.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import sys
 import time
+import tomllib
 from pathlib import Path
 
+import _scipy_reference as reference
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-import reference  # noqa: E402  (tests/reference.py: the independent model)
-
 reference_simulate = reference.reference_simulate
+
+DEFAULT_CASE = (
+    Path(__file__).resolve().parents[1] / "deployjax" / "cases" / "default.toml"
+)
 
 #: Accumulated wall time inside ``solve_ivp`` (s), for the profile of the loop.
 TIMERS = {"solve_ivp": 0.0, "tension": 0.0}
@@ -128,3 +138,35 @@ def classic_simulate(case: dict, rtol: float, atol: float, method: str = "RK45")
         "min_tension_time": best_time,
         "steps": steps,
     }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one run of each")
+    parser.add_argument("-n", type=int, default=None, help="runs of each (20)")
+    parser.add_argument("--rtol", type=float, default=1e-8, help="classic loop's")
+    args = parser.parse_args(argv)
+    runs = args.n or (1 if args.quick else 20)
+    case = tomllib.loads(DEFAULT_CASE.read_text())
+    out = {"case": "default", "runs": runs, "rtol": args.rtol}
+    for name, run in (
+        ("classic_simulate", lambda: classic_simulate(case, args.rtol, args.rtol)),
+        ("reference_simulate", lambda: reference_simulate(case)),
+    ):
+        times = []
+        for _ in range(runs):
+            start = time.perf_counter()
+            result = run()
+            times.append(time.perf_counter() - start)
+        out[name] = {
+            "status": result["status"],
+            "deployment_time": result["deployment_time"],
+            "min_tension": result["min_tension"],
+            "median_s": float(np.median(times)),
+        }
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

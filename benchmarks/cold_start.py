@@ -5,32 +5,46 @@ of its stages."""
 from __future__ import annotations
 
 import sys
-import tempfile
 
-from _common import TARGETS, deployjax_command, parse_json, run_process, spread
+from _common import (
+    HERE,
+    QUICK_CACHE_NOTE,
+    TARGETS,
+    deployjax_command,
+    empty_cache,
+    parse_json,
+    run_process,
+    spread,
+)
 from summary import Rows, fmt
 
+#: The stages of ``deployjax simulate --json``, one by one in a fresh process: the
+#: command line's parser, the simulation's trace (what the store saves), its
+#: compilation, the run and the result's JSON (the one private name, through
+#: ``_common._private``).
 _BREAKDOWN = r"""
-import json, time
+import json, sys, time
 t0 = time.perf_counter()
 import jax
 t1 = time.perf_counter()
 import deployjax as dj
+from deployjax.internal import cli_parser, simulate_jit
 t2 = time.perf_counter()
-from deployjax import _cli
-_cli._parser()
+cli_parser()
 t3 = time.perf_counter()
-from deployjax._simulate import _simulate_jit, canonical_case
-case = canonical_case(dj.default_case())
+sys.path.insert(0, BENCHMARKS)
+from _common import _private
+result_json = _private("result_json")
+case = dj.canonical_case(dj.default_case())
 kwargs = dict(save_series=True, dynamics=dj.FlightDynamics(), sample_times=None,
               adjoint=dj.REVERSE_MODE)
-lowered = _simulate_jit.plain.lower(case, **kwargs)  # the trace the store saves
+lowered = simulate_jit.plain.lower(case, **kwargs)  # the trace the store saves
 t4 = time.perf_counter()
 compiled = lowered.compile()
 t5 = time.perf_counter()
 result = jax.block_until_ready(compiled(case, **kwargs))
 t6 = time.perf_counter()
-_cli._result_json(result)
+result_json(result)
 t7 = time.perf_counter()
 print(json.dumps({"import_jax": t1 - t0, "import_deployjax": t2 - t1,
     "build_parser_and_plugins": t3 - t2, "trace_and_lower": t4 - t3,
@@ -38,31 +52,50 @@ print(json.dumps({"import_jax": t1 - t0, "import_deployjax": t2 - t1,
 """
 
 
+def _compilation_cache_dir() -> str | None:
+    """This process's JAX compilation cache (deployjax's, turned on by the first
+    call of a stored function), or None when it is off."""
+    import jax
+
+    import deployjax as dj
+
+    jax.block_until_ready(dj.simulate(dj.default_case()))
+    return jax.config.jax_compilation_cache_dir or None
+
+
 def measure(ctx) -> dict:
     """Wall time of ``deployjax simulate --json`` from a fresh process: an empty
-    compilation cache (cold), the same cache again (warm) and the cache off."""
-    command = [*deployjax_command(), "simulate", "--json"]
+    compilation cache (cold), the same cache again (warm) and the cache off.
+
+    A quick run takes one warm run with the cache it inherits (nothing cold, the
+    cache never off: nothing compiles that compiled before), and the breakdown with
+    JAX's compilation cache of this process (its compile stage a load)."""
+    command = [*deployjax_command(ctx), "simulate", "--json"]
     repeats = 1 if ctx.quick else 3
-    run_process([sys.executable, "-c", "import deployjax"])  # warm the file cache
+    breakdown_env = {"DEPLOYJAX_NO_CACHE": "1"}
+    if ctx.quick:
+        breakdown_env = {"JAX_COMPILATION_CACHE_DIR": _compilation_cache_dir()}
+    else:
+        run_process([sys.executable, "-c", "import deployjax"])  # the file cache
     cold, warm, off, failures = [], [], [], []
     for _ in range(repeats):
-        with tempfile.TemporaryDirectory() as directory:
-            env = {"DEPLOYJAX_CACHE_DIR": directory, "DEPLOYJAX_NO_CACHE": None}
-            for bucket in (cold, warm):
+        with empty_cache(ctx) as env:
+            for bucket in (warm,) if ctx.quick else (cold, warm):
                 done = run_process(command, env)
                 if done["returncode"] != 0 or parse_json(done["stdout"]) is None:
                     failures.append(done["stderr_tail"])
                 bucket.append(done["wall_s"])
-        done = run_process(command, {"DEPLOYJAX_NO_CACHE": "1"})
-        if done["returncode"] != 0:
-            failures.append(done["stderr_tail"])
-        off.append(done["wall_s"])
+        if not ctx.quick:
+            done = run_process(command, {"DEPLOYJAX_NO_CACHE": "1"})
+            if done["returncode"] != 0:
+                failures.append(done["stderr_tail"])
+            off.append(done["wall_s"])
     stages = []
+    script = _BREAKDOWN.replace("BENCHMARKS", repr(str(HERE)))
     for _ in range(repeats):
-        done = run_process(
-            [sys.executable, "-c", _BREAKDOWN], {"DEPLOYJAX_NO_CACHE": "1"}
-        )
-        parsed = parse_json(done["stdout"].strip().splitlines()[-1] or "null")
+        done = run_process([sys.executable, "-c", script], breakdown_env)
+        lines = done["stdout"].strip().splitlines()
+        parsed = parse_json(lines[-1]) if lines else None
         if parsed:
             stages.append(parsed)
         else:
@@ -72,10 +105,13 @@ def measure(ctx) -> dict:
     }
     import_only = [
         run_process([sys.executable, "-c", "import deployjax"])["wall_s"]
-        for _ in range(repeats)
+        for _ in range(0 if ctx.quick else repeats)  # (a quick run: the breakdown's)
     ]
+    if failures and ctx.quick:
+        raise RuntimeError("a child failed: " + " | ".join(failures)[-3000:])
     return {
         "command": " ".join(["deployjax", "simulate", "--json"]),
+        **({"note": QUICK_CACHE_NOTE} if ctx.quick else {}),
         "cold_s": spread(cold),
         "warm_cache_s": spread(warm),
         "no_cache_s": spread(off),
@@ -99,11 +135,20 @@ def rows(sections: dict) -> list[dict]:
         "cold_s": TARGETS["cold_simulate_s"],
         "warm_cache_s": TARGETS["warm_simulate_s"],
     }
-    for label, key in cold_rows if "cold_s" in cold else ():
+    for label, key in cold_rows if "warm_cache_s" in cold else ():
         s, goal = cold[key], goals.get(key)
+        if s.get("median") is None:
+            label += " (not measured in a quick run)"
         target = f"<= {goal} s" if goal else ""
         add(label, fmt(s, unit=" s"), target, s["median"], goal, larger=False)
     stages = cold.get("breakdown_no_cache_s") or {}
     for stage, value in stages.items():
-        add(f"  stage (in process, no cache): {stage}", fmt(value, unit=" s"))
+        cache = "JAX's cache" if cold.get("note") else "no cache"
+        add(f"  stage (in process, {cache}): {stage}", fmt(value, unit=" s"))
     return out
+
+
+if __name__ == "__main__":
+    from run import main_section
+
+    sys.exit(main_section("cold_start"))

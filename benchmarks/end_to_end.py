@@ -4,47 +4,53 @@ cache."""
 
 from __future__ import annotations
 
-import tempfile
+import sys
 
 import numpy as np
-from _common import TARGETS, deployjax_command, log, parse_json, run_process, spread
+from _common import (
+    QUICK_CACHE_NOTE,
+    TARGETS,
+    deployjax_command,
+    empty_cache,
+    log,
+    parse_json,
+    run_process,
+    spread,
+)
 from summary import Rows, fmt, get
 
 
 def measure(ctx) -> dict:
     """Wall time of ``deployjax optimize`` per system and ``deployjax trade``, each
-    from a fresh process with an empty compilation cache."""
-    command = deployjax_command()
+    from a fresh process with an empty compilation cache (a quick run: one system,
+    with the cache it inherits)."""
+    command = deployjax_command(ctx)
     repeats = 1 if ctx.quick else 2
     out = {"optimize": {}, "trade": {}}
+    if ctx.quick:
+        out["note"] = QUICK_CACHE_NOTE
+    systems = ("drogue",) if ctx.quick else ("mortar", "drogue", "rocket")
     runs = [
         (f"optimize --system {s}", ["optimize", "--system", s, "--json"])
-        for s in ("mortar", "drogue", "rocket")
+        for s in systems
     ]
     runs.append(("trade", ["trade", "--json"]))
     for label, args in runs:
         walls, rcs, summary = [], [], None
         for rep in range(repeats):
-            with tempfile.TemporaryDirectory() as directory:
-                done = run_process(
-                    [*command, *args],
-                    {"DEPLOYJAX_CACHE_DIR": directory, "DEPLOYJAX_NO_CACHE": None},
-                )
+            with empty_cache(ctx) as env:
+                done = run_process([*command, *args], env)
                 walls.append(done["wall_s"])
                 rcs.append(done["returncode"])
                 parsed = parse_json(done["stdout"])
                 if parsed is None:
                     summary = {"error": done["stderr_tail"]}
+                    if ctx.quick:
+                        raise RuntimeError(f"{label}: {done['stderr_tail']}")
                 elif label == "trade":
                     summary = {"recommended": parsed.get("recommended")}
                     if not ctx.quick and rep == repeats - 1:
-                        again = run_process(
-                            [*command, *args],
-                            {
-                                "DEPLOYJAX_CACHE_DIR": directory,
-                                "DEPLOYJAX_NO_CACHE": None,
-                            },
-                        )
+                        again = run_process([*command, *args], env)
                         out["trade"]["warm_cache_s"] = again["wall_s"]
                 else:
                     summary = {
@@ -68,13 +74,14 @@ def rows(sections: dict) -> list[dict]:
     e2e = sections.get("end_to_end", {})
     for system, entry in (e2e.get("optimize") or {}).items():
         add(
-            f"`deployjax optimize --system {system}`, cold",
+            f"`deployjax optimize --system {system}`, "
+            + ("warm (quick run)" if e2e.get("note") else "cold"),
             fmt(entry["cold_s"], unit=" s"),
         )
     if get(e2e, "trade", "cold_s"):
         s = e2e["trade"]["cold_s"]
         add(
-            "`deployjax trade`, cold",
+            "`deployjax trade`, " + ("warm (quick run)" if e2e.get("note") else "cold"),
             fmt(s, unit=" s"),
             f"<= {TARGETS['trade_cold_s']:.0f} s",
             s["median"],
@@ -87,3 +94,9 @@ def rows(sections: dict) -> list[dict]:
                 f"{e2e['trade']['warm_cache_s']:.3g} s",
             )
     return out
+
+
+if __name__ == "__main__":
+    from run import main_section
+
+    sys.exit(main_section("end_to_end"))

@@ -6,6 +6,7 @@ Run from the repository root::
     python benchmarks/first_answer.py             # commands, library, peer (~4 min)
     python benchmarks/first_answer.py --suite     # also the test suite, empty and kept cache
     python benchmarks/first_answer.py --skip peer --repeat 5
+    python benchmarks/first_answer.py --quick     # a check that it runs (seconds)
 
 Each figure is measured in fresh processes as a user meets it: ``empty`` with a new,
 empty ``DEPLOYJAX_CACHE_DIR`` (nothing traced, compiled or stored yet), ``warm``
@@ -15,7 +16,10 @@ after one run of the same command has filled it. Warm figures are medians of
 question by collocation; its answer must agree with deployjax's to 1e-6.
 
 Prints a table (measured, target, met?) and writes ``benchmarks/first_answer.json``
-(a section left out keeps its figures from the file's previous run).
+(a section left out keeps its figures from the file's previous run). ``--quick``
+runs one command with a target of each kind (``QUICK_COMMANDS``), one library
+function and the peer at few nodes, each once in a fresh process with the cache it
+inherits (warm: no empty-cache figure), and writes nothing unless ``--output``.
 Timings on a shared machine vary by tens of percent: compare figures of one run.
 """
 
@@ -50,6 +54,14 @@ COMMANDS = (
     ("trade_report", ["trade", "--json", "--report", "REPORT"], None, None),
 )
 
+#: A quick run's commands: the two with a part of their own in the table (the
+#: minimum's answer, the peer's question; the Monte Carlo run's split of its time),
+#: the Monte Carlo run one chunk.
+QUICK_COMMANDS = {
+    "minimum": ["minimum", "--system", "mortar", "--json"],
+    "montecarlo": ["montecarlo", "-n", "1024", "--json"],
+}
+
 #: The first call of a public function in a fresh Python process (target s).
 LIBRARY = (
     (
@@ -81,15 +93,22 @@ def log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def deployjax_command() -> list[str]:
-    found = shutil.which("deployjax")
+def deployjax_command(quick: bool = False) -> list[str]:
+    """The installed ``deployjax``; in a quick run (or where none is installed) this
+    interpreter's ``python -m deployjax``."""
+    found = None if quick else shutil.which("deployjax")
     return [found] if found else [sys.executable, "-m", "deployjax"]
 
 
-def run(argv: list[str], cache: Path, timeout: float = 1800) -> tuple[float, str]:
-    """Wall time (s) and stdout of one fresh process using the cache ``cache``."""
-    env = {**os.environ, "DEPLOYJAX_CACHE_DIR": str(cache)}
-    env.pop("DEPLOYJAX_NO_CACHE", None)
+def run(
+    argv: list[str], cache: Path | None, timeout: float = 1800
+) -> tuple[float, str]:
+    """Wall time (s) and stdout of one fresh process using the cache ``cache`` (None:
+    the one this process inherits)."""
+    env = dict(os.environ)
+    if cache is not None:
+        env["DEPLOYJAX_CACHE_DIR"] = str(cache)
+        env.pop("DEPLOYJAX_NO_CACHE", None)
     start = time.perf_counter()
     done = subprocess.run(
         argv, env=env, capture_output=True, text=True, timeout=timeout, cwd=ROOT
@@ -109,20 +128,30 @@ def spread(values: list[float]) -> dict:
     }
 
 
-def measure_pair(argv: list[str], repeat: int, scratch: Path) -> dict:
-    """One run with an empty cache, then ``repeat`` runs with the cache it left."""
+def measure_pair(argv: list[str], repeat: int, scratch: Path, quick: bool) -> dict:
+    """One run with an empty cache, then ``repeat`` runs with the cache it left (a
+    quick run: one run with the inherited cache, as the warm figure)."""
+    if quick:
+        wall, out = run(argv, None)
+        return {"empty_s": None, "warm_s": spread([wall]), "stdout": out}
     cache = Path(tempfile.mkdtemp(dir=scratch))
     empty, out = run(argv, cache)
     warm = [run(argv, cache)[0] for _ in range(repeat)]
     return {"empty_s": empty, "warm_s": spread(warm), "stdout": out}
 
 
-def section_commands(repeat: int, scratch: Path) -> dict:
+def section_commands(repeat: int, scratch: Path, quick: bool) -> dict:
     results = {}
     for name, args, _, _ in COMMANDS:
+        if quick and name not in QUICK_COMMANDS:
+            continue
+        args = QUICK_COMMANDS[name] if quick else args
+        entry = {"args": args} if quick else {}
         args = [str(scratch / "report") if a == "REPORT" else a for a in args]
         log(f"command: deployjax {' '.join(args)}")
-        entry = measure_pair([*deployjax_command(), *args], repeat, scratch)
+        entry |= measure_pair(
+            [*deployjax_command(quick), *args], repeat, scratch, quick
+        )
         out = json.loads(entry.pop("stdout"))
         if name == "montecarlo":  # the run's own split of its wall time
             entry["simulation_rate_per_s"] = out["simulation_rate"]
@@ -131,30 +160,38 @@ def section_commands(repeat: int, scratch: Path) -> dict:
         if name == "minimum":
             entry["value"] = out["value"]
         results[name] = entry
-        log(f"  empty {entry['empty_s']:.2f} s, warm {entry['warm_s']['median']:.2f} s")
+        empty = "n/a" if entry["empty_s"] is None else f"{entry['empty_s']:.2f} s"
+        log(f"  empty {empty}, warm {entry['warm_s']['median']:.2f} s")
     return results
 
 
-def section_library(repeat: int, scratch: Path) -> dict:
+def section_library(repeat: int, scratch: Path, quick: bool) -> dict:
     results = {}
-    for name, call, _ in LIBRARY:
+    for name, call, _ in LIBRARY[:1] if quick else LIBRARY:
         log(f"library: {call}")
         script = _LIBRARY_SCRIPT.format(call=call)
-        cache = Path(tempfile.mkdtemp(dir=scratch))
         argv = [sys.executable, "-c", script]
-        empty = json.loads(run(argv, cache)[1])
-        warm = [json.loads(run(argv, cache)[1]) for _ in range(repeat)]
+        if quick:  # one run, with the inherited cache, as the warm figure
+            empty, warm = None, [json.loads(run(argv, None)[1])]
+        else:
+            cache = Path(tempfile.mkdtemp(dir=scratch))
+            empty = json.loads(run(argv, cache)[1])
+            warm = [json.loads(run(argv, cache)[1]) for _ in range(repeat)]
         results[name] = {
             "empty": empty,
             "warm_total_s": spread([w["total_s"] for w in warm]),
             "warm_call_s": spread([w["call_s"] for w in warm]),
         }
-        log(f"  empty {empty['total_s']:.2f} s, warm {results[name]['warm_total_s']}")
+        log(
+            f"  empty {empty and empty['total_s']}, warm {results[name]['warm_total_s']}"
+        )
     return results
 
 
-def section_peer(repeat: int, scratch: Path, commands: dict) -> dict:
-    """AeroSandbox's answer and times beside deployjax's, in the same run."""
+def section_peer(repeat: int, scratch: Path, commands: dict, quick: bool) -> dict:
+    """AeroSandbox's answer and times beside deployjax's, in the same run (a quick
+    run: one solve and one re-solve at few nodes, deployjax's re-solves in one
+    process with the inherited cache)."""
     try:
         import aerosandbox  # noqa: F401
     except ImportError:
@@ -162,11 +199,11 @@ def section_peer(repeat: int, scratch: Path, commands: dict) -> dict:
         return {"skipped": "aerosandbox is not installed"}
     log("peer: AeroSandbox (fresh processes)")
     peer_runs = []
+    peer = [sys.executable, str(HERE / "peer_aerosandbox.py"), "--repeat", "3"]
+    if quick:
+        peer.append("--quick")
     for _ in range(repeat):
-        wall, out = run(
-            [sys.executable, str(HERE / "peer_aerosandbox.py"), "--repeat", "3"],
-            scratch,
-        )
+        wall, out = run(peer, scratch)
         peer_runs.append({"process_s": wall, **json.loads(out)})
     log("peer: deployjax minimum_design re-solved in one process")
     script = """
@@ -180,8 +217,9 @@ for _ in range(3):
     times.append(time.perf_counter() - start)
 print(json.dumps({"value": design.value, "resolve_s": times}))
 """
-    cache = Path(tempfile.mkdtemp(dir=scratch))
-    run([sys.executable, "-c", script], cache)  # fills the cache
+    cache = None if quick else Path(tempfile.mkdtemp(dir=scratch))
+    if not quick:
+        run([sys.executable, "-c", script], cache)  # fills the cache
     ours = json.loads(run([sys.executable, "-c", script], cache)[1])
     peer_value = peer_runs[0]["value"]
     ours_value = commands.get("minimum", {}).get("value", ours["value"])
@@ -199,8 +237,9 @@ print(json.dumps({"value": design.value, "resolve_s": times}))
         result["ratio_process_warm"] = (
             commands["minimum"]["warm_s"]["median"] / peer_process["median"]
         )
+        empty = commands["minimum"]["empty_s"]
         result["ratio_process_empty"] = (
-            commands["minimum"]["empty_s"] / peer_process["median"]
+            None if empty is None else empty / peer_process["median"]
         )
     result["ratio_resolve"] = (
         result["deployjax_resolve_s"]["median"] / peer_resolve["median"]
@@ -245,13 +284,15 @@ def rows(results: dict) -> list[tuple[str, str, str, str]]:
     """(figure, measured, target, met) rows of the table."""
 
     def seconds(x):
-        return f"{x:.2f} s"
+        return "n/a (quick run)" if x is None else f"{x:.2f} s"
 
     def warm(entry):
         s = entry["warm_s"]
         return f"{s['median']:.2f} s [{s['min']:.2f}-{s['max']:.2f}]"
 
     def met(value, target):
+        if value is None:
+            return ""
         return "yes" if value <= target else "NO"
 
     out = []
@@ -260,6 +301,7 @@ def rows(results: dict) -> list[tuple[str, str, str, str]]:
         if name not in commands:
             continue
         entry = commands[name]
+        args = entry.get("args", args)  # (a quick run's)
         label = f"deployjax {' '.join(args)}".replace("REPORT", "DIR")
         out.append(
             (
@@ -290,12 +332,15 @@ def rows(results: dict) -> list[tuple[str, str, str, str]]:
         entry = results.get("library", {}).get(name)
         if entry is None:
             continue
+        empty = entry["empty"]
         out.append(
             (
                 f"first {name}() in a fresh process, empty cache",
-                f"{entry['empty']['total_s']:.2f} s (import {entry['empty']['import_s']:.2f})",
+                "n/a (quick run)"
+                if empty is None
+                else f"{empty['total_s']:.2f} s (import {empty['import_s']:.2f})",
                 f"<= {target:g} s",
-                met(entry["empty"]["total_s"], target),
+                met(empty and empty["total_s"], target),
             )
         )
         w = entry["warm_total_s"]
@@ -337,10 +382,12 @@ def rows(results: dict) -> list[tuple[str, str, str, str]]:
             ),
         ]
         if "ratio_process_warm" in peer:
+            empty = peer["ratio_process_empty"]
             out.append(
                 (
                     "time ratio deployjax / AeroSandbox: process warm, empty",
-                    f"{peer['ratio_process_warm']:.2f}, {peer['ratio_process_empty']:.2f}",
+                    f"{peer['ratio_process_warm']:.2f}, "
+                    + ("n/a" if empty is None else f"{empty:.2f}"),
                     "",
                     "",
                 )
@@ -404,6 +451,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="warm runs per figure")
     parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="one run per figure of a few commands, warm; writes nothing",
+    )
+    parser.add_argument(
         "--skip",
         action="append",
         default=[],
@@ -411,11 +463,20 @@ def main() -> None:
         help="leave out a section",
     )
     parser.add_argument("--suite", action="store_true", help="time the test suite")
-    parser.add_argument("--output", type=Path, default=HERE / "first_answer.json")
+    parser.add_argument(
+        "--output",
+        type=Path,
+        help="where the figures go (default benchmarks/first_answer.json; a quick run "
+        "writes none unless given)",
+    )
     args = parser.parse_args()
+    output = args.output
+    if output is None and not args.quick:
+        output = HERE / "first_answer.json"
+    repeat = 1 if args.quick else args.repeat
     info = machine()
     # Sections left out keep the figures of the last run (with their own date).
-    previous = json.loads(args.output.read_text()) if args.output.exists() else {}
+    previous = json.loads(output.read_text()) if output and output.exists() else {}
     results: dict = {
         name: previous[name]
         for name in ("commands", "library", "peer", "suite")
@@ -426,12 +487,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="deployjax-bench-") as scratch:
         scratch = Path(scratch)
         if "commands" not in args.skip:
-            results["commands"] = section_commands(args.repeat, scratch)
+            results["commands"] = section_commands(repeat, scratch, args.quick)
         if "library" not in args.skip:
-            results["library"] = section_library(args.repeat, scratch)
+            results["library"] = section_library(repeat, scratch, args.quick)
         if "peer" not in args.skip:
             results["peer"] = section_peer(
-                args.repeat, scratch, results.get("commands", {})
+                repeat, scratch, results.get("commands", {}), args.quick
             )
     if args.suite:
         results["suite"] = section_suite()
@@ -440,7 +501,10 @@ def main() -> None:
         dict(zip(("figure", "measured", "target", "met"), r, strict=True))
         for r in table
     ]
-    args.output.write_text(json.dumps(results, indent=1) + "\n")
+    if output:
+        output.write_text(json.dumps(results, indent=1) + "\n")
+    else:
+        log("quick run: nothing written (--output FILE keeps the figures)")
     print_table(info, table)
 
 

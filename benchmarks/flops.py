@@ -2,10 +2,18 @@
 analysis of a Tsit5 step and of the saved quantities, times the steps counted per
 deployment) against the machine's float64 matmul peak: the compute-bound floor.
 
-The step counts patch ``deployjax._simulate``'s ``diffrax`` while one function is
-traced (:class:`_CountingDiffrax`); the library only sums the accepted steps."""
+The steps are counted per solve (one per segment), accepted and rejected: the
+library sums the accepted ones only (``DeploymentResult.num_steps``). While one
+function of the benchmark's own is traced, ``diffrax.diffeqsolve`` (diffrax's
+public function, which the simulation calls by that name) is wrapped to report each
+solve's ``stats`` through ``jax.debug.callback`` (:func:`_counting_diffeqsolve`);
+the sum of the accepted steps is checked against ``num_steps``, so that a
+simulation that stops calling it fails here instead of counting nothing."""
 
 from __future__ import annotations
+
+import contextlib
+import sys
 
 import numpy as np
 from _common import dispersed_case, spread, timed
@@ -25,55 +33,73 @@ def _cost(compiled) -> dict:
     }
 
 
-class _CountingDiffrax:
-    """``diffrax`` with ``diffeqsolve`` reporting each solve's accepted and rejected
-    steps through ``jax.debug.callback`` (patched into deployjax._simulate while
-    one function is traced; the library itself only sums the accepted steps)."""
+@contextlib.contextmanager
+def _counting_diffeqsolve(records: list):
+    """``diffrax.diffeqsolve`` appending each solve's (accepted, rejected) steps to
+    ``records`` when the traced program runs (``jax.debug.callback``), while the
+    context is open (the functions traced in it keep the callback)."""
+    import diffrax
+    import jax
 
-    def __init__(self, real, records):
-        self._real, self._records = real, records
+    real = diffrax.diffeqsolve
 
-    def __getattr__(self, name):
-        return getattr(self._real, name)
-
-    def diffeqsolve(self, *args, **kwargs):
-        import jax
-
-        solution = self._real.diffeqsolve(*args, **kwargs)
+    def diffeqsolve(*args, **kwargs):
+        solution = real(*args, **kwargs)
         jax.debug.callback(
-            lambda a, r: self._records.append((int(a), int(r))),
+            lambda a, r: records.append((int(a), int(r))),
             solution.stats["num_accepted_steps"],
             solution.stats["num_rejected_steps"],
         )
         return solution
 
+    diffrax.diffeqsolve = diffeqsolve
+    try:
+        yield
+    finally:
+        diffrax.diffeqsolve = real
+
 
 def _step_counts(case, count: int, chunk: int) -> dict:
+    """Accepted and rejected steps per segment of samples 0 .. count - 1 of the
+    dispersed ``case`` (what monte_carlo simulates), one compiled run each; the
+    lockstep figure is what vmapped chunks of ``chunk`` lanes take (each segment
+    as long as its longest lane)."""
     import equinox as eqx
     import jax
     import jax.numpy as jnp
 
     import deployjax as dj
-    import deployjax._simulate as sim
+    from deployjax.internal import compiler_options
+
+    base = dj.canonical_case(case.without_study_settings())
+    dynamic, static = eqx.partition(base, eqx.is_array)
+
+    def num_steps(dynamic):
+        result = dj.simulate_case(eqx.combine(dynamic, static), save_series=False)
+        return result.num_steps
 
     records: list[tuple[int, int]] = []
-    real = sim.diffrax
-    sim.diffrax = _CountingDiffrax(real, records)
-    try:
-        fn = eqx.filter_jit(lambda c: sim.simulate_case(c, save_series=False))
-        base = sim.canonical_case(case.without_study_settings())
-        values = dj.draw_samples(case, np.arange(count), seed=0)
-        per_sample = []
-        for i in range(count):
-            records.clear()
-            sample = dj.set_parameters(
-                base, {p: jnp.asarray(v[i]) for p, v in values.items()}
+    with _counting_diffeqsolve(records):
+        lowered = jax.jit(num_steps).lower(dynamic)
+    # The options of deployjax's own programs (on a CPU, compiled in 2/3 the time).
+    fn = lowered.compile(compiler_options() or None)
+    values = dj.draw_samples(case, np.arange(count), seed=0)
+    per_sample = []
+    for i in range(count):
+        records.clear()
+        sample = dj.set_parameters(
+            base, {p: jnp.asarray(v[i]) for p, v in values.items()}
+        )
+        steps = int(jax.block_until_ready(fn(eqx.partition(sample, eqx.is_array)[0])))
+        jax.effects_barrier()
+        counted = sum(a for a, _ in records)
+        if not records or counted != steps:
+            raise RuntimeError(
+                f"sample {i}: the solves counted {counted} accepted steps in "
+                f"{len(records)} solves, the result says {steps}: the simulation no "
+                "longer calls diffrax.diffeqsolve once per segment (flops.py)"
             )
-            jax.block_until_ready(fn(sample))
-            jax.effects_barrier()
-            per_sample.append(list(records))
-    finally:
-        sim.diffrax = real
+        per_sample.append(list(records))
     accepted = np.array([[a for a, _ in s] for s in per_sample])  # sample x segment
     rejected = np.array([[r for _, r in s] for s in per_sample])
     total = accepted + rejected
@@ -96,7 +122,8 @@ def _step_counts(case, count: int, chunk: int) -> dict:
 
 
 def measure(ctx) -> dict:
-    """Floating-point operations per deployment and the compute-bound floor."""
+    """Floating-point operations per deployment and the compute-bound floor (a
+    quick run: the steps of four samples, a small matmul)."""
     import diffrax
     import jax
     import jax.numpy as jnp
@@ -106,7 +133,7 @@ def measure(ctx) -> dict:
     from deployjax.internal import tension_and_rate, vector_field
 
     case = dispersed_case()
-    counts = _step_counts(case, 256 if ctx.quick else 1024, 1024)
+    counts = _step_counts(case, *((4, 2) if ctx.quick else (1024, 1024)))
 
     plain = canonical_case(dj.default_case())
     segment = segment_at(plain, 0, False)
@@ -144,11 +171,13 @@ def measure(ctx) -> dict:
 
     # Machine peak: a large float64 matrix product.
     size = 2048 if jax.devices()[0].platform == "cpu" else 8192
+    if ctx.quick:
+        size = 256
     key = jax.random.key(0)
     a = jax.random.normal(key, (size, size), dtype=jnp.float64)
     matmul = jax.jit(lambda a, b: a @ b)
     jax.block_until_ready(matmul(a, a))
-    times = timed(lambda: matmul(a, a), 3 if ctx.quick else 7)
+    times = timed(lambda: matmul(a, a), 1 if ctx.quick else 7)
     peak = 2.0 * size**3 / min(times)
     return {
         "steps": counts,
@@ -206,3 +235,9 @@ def rows(sections: dict) -> list[dict]:
         if largest:
             add("measured / floor", f"{largest[1] / fl['floor_throughput_per_s']:.2e}")
     return out
+
+
+if __name__ == "__main__":
+    from run import main_section
+
+    sys.exit(main_section("flops"))

@@ -4,9 +4,10 @@
 
 from __future__ import annotations
 
+import sys
 import time
 
-from _common import TARGETS, ratio_spread, spread
+from _common import TARGETS, jitted, ratio_spread, spread
 from summary import Rows, fmt
 
 
@@ -66,8 +67,15 @@ def time_compiled(functions: dict, argument, repeats: int, block: int = 10):
     return compile_s, times
 
 
+#: A quick run's programs: the value and the forward-mode tangent (the reverse
+#: mode's and the Jacobian's programs take minutes to compile on a 2-core CPU,
+#: through the same objective and margins).
+QUICK_PROGRAMS = ("value", "forward_jvp")
+
+
 def measure(ctx) -> dict:
-    """Value-and-gradient of the optimizer's objective over the value alone."""
+    """Value-and-gradient of the optimizer's objective over the value alone (a
+    quick run: `QUICK_PROGRAMS` only, kept in the store, two blocks of two calls)."""
     import jax
     import jax.numpy as jnp
 
@@ -78,37 +86,57 @@ def measure(ctx) -> dict:
     path, outputs, lagrangian = gradient_problem(case, dj.REVERSE_MODE, dj.FORWARD_MODE)
     v = jnp.asarray(float(dj.get_parameter(case, path)))
     one = jnp.ones_like(v)
-    functions = {
-        "value": jax.jit(lambda v: lagrangian(v)),
-        "reverse_value_and_grad": jax.jit(jax.value_and_grad(lambda v: lagrangian(v))),
-        "forward_jvp": jax.jit(
-            lambda v: jax.jvp(lambda u: lagrangian(u, dj.FORWARD_MODE), (v,), (one,))
+    programs = {
+        "value": lambda v: lagrangian(v),
+        "reverse_value_and_grad": jax.value_and_grad(lambda v: lagrangian(v)),
+        "forward_jvp": lambda v: jax.jvp(
+            lambda u: lagrangian(u, dj.FORWARD_MODE), (v,), (one,)
         ),
-        "optimizer_jacfwd_outputs": jax.jit(
-            lambda v: jax.jacfwd(lambda u: outputs(u, dj.FORWARD_MODE))(v)
-        ),
+        "optimizer_jacfwd_outputs": lambda v: jax.jacfwd(
+            lambda u: outputs(u, dj.FORWARD_MODE)
+        )(v),
     }
-    repeats = 8 if ctx.quick else 30
-    compile_s, times = time_compiled(functions, v, repeats)
-    value, gradient = functions["reverse_value_and_grad"](v)
+    functions = {
+        name: jitted(ctx, fn, f"gradient.{name}")
+        for name, fn in programs.items()
+        if not ctx.quick or name in QUICK_PROGRAMS
+    }
+    repeats = 2 if ctx.quick else 30
+    compile_s, times = time_compiled(functions, v, repeats, 2 if ctx.quick else 10)
+    value = functions["value"](v)
+    gradient = None
+    if "reverse_value_and_grad" in functions:
+        value, gradient = functions["reverse_value_and_grad"](v)
     _, tangent = functions["forward_jvp"](v)
     h = 1e-4 * float(v)
     fd = (float(functions["value"](v + h)) - float(functions["value"](v - h))) / (2 * h)
     base = times["value"]
+    ratios = {
+        f"ratio_{label}": ratio_spread(times[name], base)
+        for label, name in (
+            ("reverse", "reverse_value_and_grad"),
+            ("forward", "forward_jvp"),
+            ("optimizer_jacfwd", "optimizer_jacfwd_outputs"),
+        )
+        if name in times
+    }
     return {
         "function": "augmented Lagrangian of the optimizer's objective and four "
         "margins (unit multipliers and penalty, all terms active)",
+        **(
+            {"note": f"quick run: {', '.join(QUICK_PROGRAMS)} only"}
+            if ctx.quick
+            else {}
+        ),
         "variable": path,
         "at": float(v),
         "value": float(value),
-        "gradient_reverse": float(gradient),
+        "gradient_reverse": None if gradient is None else float(gradient),
         "gradient_forward": float(tangent),
         "gradient_central_difference": fd,
         "compile_s": compile_s,
         "time_s": {name: spread(t) for name, t in times.items()},
-        "ratio_reverse": ratio_spread(times["reverse_value_and_grad"], base),
-        "ratio_forward": ratio_spread(times["forward_jvp"], base),
-        "ratio_optimizer_jacfwd": ratio_spread(times["optimizer_jacfwd_outputs"], base),
+        **ratios,
     }
 
 
@@ -126,24 +154,31 @@ def rows(sections: dict) -> list[dict]:
             ("value-and-gradient / value, reverse mode", "ratio_reverse"),
             ("value-and-gradient / value, forward mode (1 variable)", "ratio_forward"),
         ):
-            s = gr[key]
+            s = gr.get(key)
             add(
                 label,
                 fmt(s, unit="x", iqr=True),
                 f"<= {TARGETS['gradient_ratio']:.0f}x",
-                s["median"],
+                s and s["median"],
                 TARGETS["gradient_ratio"],
                 larger=False,
             )
         add(
             "  optimizer's jacfwd of objective + 4 margins / value",
-            fmt(gr["ratio_optimizer_jacfwd"], unit="x", iqr=True),
+            fmt(gr.get("ratio_optimizer_jacfwd"), unit="x", iqr=True),
         )
+        compile_s = gr["compile_s"]
         add(
             "  compile: value | reverse | forward (s)",
             " | ".join(
-                f"{gr['compile_s'][k]:.1f}"
+                f"{compile_s[k]:.1f}" if k in compile_s else "n/a"
                 for k in ("value", "reverse_value_and_grad", "forward_jvp")
             ),
         )
     return out
+
+
+if __name__ == "__main__":
+    from run import main_section
+
+    sys.exit(main_section("gradient"))

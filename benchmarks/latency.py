@@ -3,6 +3,7 @@ compilation (with and without the saved series)."""
 
 from __future__ import annotations
 
+import sys
 import time
 
 from _common import spread, timed
@@ -16,7 +17,7 @@ def measure(ctx) -> dict:
     import deployjax as dj
 
     case = dj.default_case()
-    repeats = 20 if ctx.quick else 100
+    repeats = 2 if ctx.quick else 100
     start = time.perf_counter()
     result = jax.block_until_ready(dj.simulate(case))
     first = time.perf_counter() - start
@@ -45,3 +46,9 @@ def rows(sections: dict) -> list[dict]:
         )
         add("  same, save_series=False", fmt(lat["simulate_no_series_s"], 1e3, " ms"))
     return out
+
+
+if __name__ == "__main__":
+    from run import main_section
+
+    sys.exit(main_section("latency"))

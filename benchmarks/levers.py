@@ -15,6 +15,7 @@ from _common import (
     RUNNER,
     deployjax_command,
     dispersed_case,
+    jitted,
     log,
     parse_json,
     ratio_spread,
@@ -24,6 +25,12 @@ from _common import (
 )
 from gradient import gradient_problem, time_compiled
 from summary import Rows, fmt, get
+
+#: The XLA CPU flags measured (section key, XLA_FLAGS), each in a worker.
+_XLA_FLAG_LEVERS = (
+    ("xla_cpu_use_thunk_runtime_false", "--xla_cpu_use_thunk_runtime=false"),
+    ("xla_cpu_enable_fast_math", "--xla_cpu_enable_fast_math=true"),
+)
 
 
 def worker_throughput(max_steps_list, chunk: int, samples: int, repeats: int):
@@ -56,6 +63,18 @@ def worker_throughput(max_steps_list, chunk: int, samples: int, repeats: int):
     return out
 
 
+def _stopwatch():
+    """``lap(label)`` logs the time since the previous lap (or the start)."""
+    last = [time.perf_counter()]
+
+    def lap(label: str) -> None:
+        now = time.perf_counter()
+        log(f"  {label}: {now - last[0]:.1f} s")
+        last[0] = now
+
+    return lap
+
+
 def _run_worker(flags: str, max_steps_list, chunk, samples, repeats) -> dict:
     argv = [sys.executable, str(RUNNER), "--worker", "throughput"]
     argv += ["--worker-max-steps", *map(str, max_steps_list)]
@@ -71,7 +90,11 @@ def _run_worker(flags: str, max_steps_list, chunk, samples, repeats) -> dict:
 def measure(ctx) -> dict:
     """Levers from the issue, measured with the library's public settings (no
     library change): max_steps, chunk size, host devices, XLA CPU flags, the
-    reverse-mode checkpoints, float32, and the compile time of max_steps."""
+    reverse-mode checkpoints, float32, and the compile time of max_steps. A quick
+    run takes one value of each sweep (max_steps 64, chunk 1024: one program) and
+    of the subprocesses the baseline alone (the others are the same worker with
+    other XLA flags), and leaves out reverse mode (its program takes minutes to
+    compile on a 2-core CPU) and the persistent cache's cold runs."""
     import diffrax
     import equinox as eqx
     import jax
@@ -81,9 +104,15 @@ def measure(ctx) -> dict:
     from deployjax import canonical_case
 
     case = dispersed_case()
-    n = 2048 if ctx.quick else 8192
+    n = 1024 if ctx.quick else 8192
     repeats = 1 if ctx.quick else 2
     out = {"samples": n}
+    lap = _stopwatch()
+    if ctx.quick:
+        out["note"] = (
+            "quick run: one value of each sweep, one worker (no XLA flags), no "
+            "reverse mode, no cold runs"
+        )
 
     # max_steps: a batch saves no step (the minimum of T_V is tracked in the solver
     # state, deployjax/_tracking.py), so the cost per step should not depend on
@@ -92,7 +121,7 @@ def measure(ctx) -> dict:
     dj.monte_carlo(case, 1024, seed=99)
     default = dj.monte_carlo(case, n, seed=1)
     sweep = {}
-    for max_steps in (32, 64, 128, 256):
+    for max_steps in (64,) if ctx.quick else (32, 64, 128, 256):
         c = with_max_steps(case, max_steps)
         start = time.perf_counter()
         dj.monte_carlo(c, 1024, seed=99)
@@ -123,10 +152,12 @@ def measure(ctx) -> dict:
     sweep[str(int(case.simulation.max_steps))] = {"throughput_per_s": spread(rates)}
     out["max_steps"] = sweep
 
+    lap("max_steps")
+
     # Chunk size (at max_steps 64, as before the tracker, for comparison).
     c64 = with_max_steps(case, 64)
     chunks = {}
-    for chunk in (256, 4096):
+    for chunk in (1024,) if ctx.quick else (256, 4096):
         dj.monte_carlo(c64, chunk, seed=99, chunk_size=chunk)
         rates = []
         for _ in range(repeats):
@@ -136,31 +167,36 @@ def measure(ctx) -> dict:
         chunks[str(chunk)] = {"throughput_per_s": spread(rates)}
     out["chunk_size_at_max_steps_64"] = chunks
 
+    lap("chunk size")
+
     # Separate processes: host devices and XLA CPU flags (set before JAX starts).
     if jax.devices()[0].platform == "cpu":
         cores = os.cpu_count() or 1
         out["subprocess_baseline"] = _run_worker("", [64], 1024, n, repeats)
-        out["host_devices"] = {
-            "devices": cores,
-            "flags": f"--xla_force_host_platform_device_count={cores}",
-            "result": _run_worker(
-                f"--xla_force_host_platform_device_count={cores}",
-                [64, 1024],
-                1024 * cores,
-                n * cores,
-                repeats,
-            ),
-        }
-        out["xla_cpu_use_thunk_runtime_false"] = _run_worker(
-            "--xla_cpu_use_thunk_runtime=false", [64], 1024, n, repeats
-        )
-        out["xla_cpu_enable_fast_math"] = _run_worker(
-            "--xla_cpu_enable_fast_math=true", [64], 1024, n, repeats
-        )
+        # (Not in a quick run: a program on several devices is not stored, so the
+        # worker traces and compiles it every time.)
+        if not ctx.quick:
+            out["host_devices"] = {
+                "devices": cores,
+                "flags": f"--xla_force_host_platform_device_count={cores}",
+                "result": _run_worker(
+                    f"--xla_force_host_platform_device_count={cores}",
+                    [64, 1024],
+                    1024 * cores,
+                    n * cores,
+                    repeats,
+                ),
+            }
+        for key, flags in () if ctx.quick else _XLA_FLAG_LEVERS:
+            out[key] = _run_worker(flags, [64], 1024, n, repeats)
+        if ctx.quick and "error" in out["subprocess_baseline"]:
+            raise RuntimeError(f"worker: {out['subprocess_baseline']['error']}")
+
+    lap("subprocesses")
 
     # Compile time of simulate against max_steps (the CLI's function, fresh jit).
     compile_times = {}
-    for max_steps in (64, 1024):
+    for max_steps in (64,) if ctx.quick else (64, 1024):
         c = canonical_case(with_max_steps(dj.default_case(), max_steps))
         fn = eqx.filter_jit(dj.simulate_case)
         start = time.perf_counter()
@@ -173,28 +209,33 @@ def measure(ctx) -> dict:
         }
     out["simulate_compile_vs_max_steps"] = compile_times
 
+    lap("compile time")
+
     # Reverse mode with as many checkpoints as steps, at max_steps 64.
-    small = canonical_case(
-        with_max_steps(dj.default_case(), 64).without_study_settings()
-    )
-    adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=64)
-    _, _, lagrangian = gradient_problem(small, adjoint, dj.FORWARD_MODE)
-    v = jnp.asarray(float(dj.get_parameter(small, "mortar.ejection_velocity")))
-    compile_s, times = time_compiled(
-        {
-            "value": jax.jit(lambda v: lagrangian(v)),
-            "reverse_value_and_grad": jax.jit(
-                jax.value_and_grad(lambda v: lagrangian(v))
-            ),
-        },
-        v,
-        5 if ctx.quick else 20,
-    )
-    out["reverse_mode_max_steps_64_checkpoints_64"] = {
-        "compile_s": compile_s,
-        "time_s": {k: spread(t) for k, t in times.items()},
-        "ratio": ratio_spread(times["reverse_value_and_grad"], times["value"]),
-    }
+    if not ctx.quick:
+        small = canonical_case(
+            with_max_steps(dj.default_case(), 64).without_study_settings()
+        )
+        adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=64)
+        _, _, lagrangian = gradient_problem(small, adjoint, dj.FORWARD_MODE)
+        v = jnp.asarray(float(dj.get_parameter(small, "mortar.ejection_velocity")))
+        compile_s, times = time_compiled(
+            {
+                "value": jax.jit(lambda v: lagrangian(v)),
+                "reverse_value_and_grad": jax.jit(
+                    jax.value_and_grad(lambda v: lagrangian(v))
+                ),
+            },
+            v,
+            20,
+        )
+        out["reverse_mode_max_steps_64_checkpoints_64"] = {
+            "compile_s": compile_s,
+            "time_s": {k: spread(t) for k, t in times.items()},
+            "ratio": ratio_spread(times["reverse_value_and_grad"], times["value"]),
+        }
+
+    lap("reverse mode")
 
     # float32: the case's leaves cast to float32, solved at rtol = atol = 1e-5.
     try:
@@ -204,10 +245,17 @@ def measure(ctx) -> dict:
             lambda leaf: jnp.asarray(leaf, jnp.float32),
             canonical_case(dj.case_from_dict(data)),
         )
-        r = eqx.filter_jit(lambda c: dj.simulate_case(c, save_series=False))(c32)
+        r = jitted(
+            ctx,
+            lambda c: dj.simulate_case(c, save_series=False),
+            "levers.float32",
+            eqx.filter_jit,
+        )(c32)
         out["float32"] = {"deployment_time": float(r.deployment_time)}
     except Exception as error:  # noqa: BLE001 - recorded, not raised
         out["float32"] = {"error": f"{type(error).__name__}: {str(error)[:300]}"}
+
+    lap("float32")
 
     # The optimizer's forward-mode Jacobian and the persistent cache.
     if not ctx.quick:
@@ -267,3 +315,9 @@ def rows(sections: dict) -> list[dict]:
             fmt(rm["ratio"], unit="x", iqr=True),
         )
     return out
+
+
+if __name__ == "__main__":
+    from run import main_section
+
+    sys.exit(main_section("levers"))

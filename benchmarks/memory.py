@@ -3,22 +3,34 @@
 
 from __future__ import annotations
 
-import tempfile
+import sys
 
-from _common import TARGETS, deployjax_command, log, parse_json, run_process
+from _common import (
+    QUICK_CACHE_NOTE,
+    TARGETS,
+    deployjax_command,
+    empty_cache,
+    log,
+    parse_json,
+    run_process,
+)
 from summary import Rows, get
 
 
 def measure(ctx) -> dict:
     """Peak resident memory of ``deployjax montecarlo -n N --json`` (the process's
-    own maximum RSS, from ``os.wait4``), for N = 10^6 and for one chunk."""
-    command = deployjax_command()
-    n = 20000 if ctx.quick else 1_000_000
-    out = {"note": "quick run: n is smaller than 10^6" if ctx.quick else ""}
+    own maximum RSS, from ``os.wait4``), for N = 10^6 and for one chunk (a quick
+    run: two chunks, with the cache it inherits)."""
+    command = deployjax_command(ctx)
+    n = 2048 if ctx.quick else 1_000_000
+    out = {
+        "note": f"quick run: n is smaller than 10^6; {QUICK_CACHE_NOTE}"
+        if ctx.quick
+        else ""
+    }
     for label, samples in (("one_chunk", 1024), ("large", n)):
         # An empty cache each: both runs compile (compilation is part of the peak).
-        with tempfile.TemporaryDirectory() as directory:
-            env = {"DEPLOYJAX_CACHE_DIR": directory, "DEPLOYJAX_NO_CACHE": None}
+        with empty_cache(ctx) as env:
             done = run_process(
                 [*command, "montecarlo", "-n", str(samples), "--json"],
                 env,
@@ -35,6 +47,8 @@ def measure(ctx) -> dict:
                 "wall_time_s": parsed.get("wall_time"),
                 "error": None if parsed else done["stderr_tail"],
             }
+            if ctx.quick and not parsed:
+                raise RuntimeError(f"montecarlo -n {samples}: {done['stderr_tail']}")
             log(f"  montecarlo -n {samples}: {out[label]['peak_rss_gib']:.2f} GiB")
     out["per_sample_host_bytes"] = (
         (out["large"]["peak_rss_gib"] - out["one_chunk"]["peak_rss_gib"])
@@ -66,3 +80,9 @@ def rows(sections: dict) -> list[dict]:
             "  one chunk (1,024 samples)", f"{mem['one_chunk']['peak_rss_gib']:.2f} GiB"
         )
     return out
+
+
+if __name__ == "__main__":
+    from run import main_section
+
+    sys.exit(main_section("memory"))

@@ -11,16 +11,19 @@ force or mass), a constant atmosphere and level flight, with the default case's
 numbers read from ``deployjax/cases/default.toml`` (so the two tools answer the
 same question); nothing else of deployjax is used.
 
-Run ``python benchmarks/peer_aerosandbox.py [--nodes N] [--repeat R]``: prints a
-JSON line with the answer, the time of the first solve (model building included)
-and of each re-solve in the same process. Needs ``pip install aerosandbox`` (the
-``benchmarks`` extra of deployjax's pyproject), not a runtime dependency.
+Run ``python benchmarks/peer_aerosandbox.py [--nodes N] [--repeat R] [--quick]``:
+prints a JSON line with the answer, the time of the first solve (model building
+included) and of each re-solve in the same process (``--quick``: 12 nodes, one
+re-solve). Needs ``pip install aerosandbox`` (the ``benchmarks`` extra of
+deployjax's pyproject), not a runtime dependency: without it the line says so
+(``{"skipped": ...}``), and the exit status is 1, 0 in a quick run.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 import tomllib
 from pathlib import Path
@@ -100,22 +103,39 @@ def minimum_ejection_velocity(case: dict, nodes: int) -> float:
     return float(solution(ejection_velocity))
 
 
-def main() -> None:
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--nodes", type=int, default=120, help="nodes per phase")
+    parser.add_argument("--nodes", type=int, help="nodes per phase (120)")
     parser.add_argument("--repeat", type=int, default=3, help="re-solves")
-    args = parser.parse_args()
+    parser.add_argument("--quick", action="store_true", help="12 nodes, 1 re-solve")
+    args = parser.parse_args(argv)
+    nodes = args.nodes or (12 if args.quick else 120)
+    repeat = min(args.repeat, 1) if args.quick else args.repeat
+    try:
+        import aerosandbox  # noqa: F401
+    except ImportError:
+        print(
+            "aerosandbox is not installed (pip install aerosandbox): skipped",
+            file=sys.stderr,
+        )
+        print(json.dumps({"skipped": "aerosandbox is not installed"}))
+        return 0 if args.quick else 1
     start = time.perf_counter()
     case = tomllib.loads(DEFAULT_CASE.read_text())
-    value = minimum_ejection_velocity(case, args.nodes)
+    value = minimum_ejection_velocity(case, nodes)
     first = time.perf_counter() - start
     again = []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         start = time.perf_counter()
-        minimum_ejection_velocity(case, args.nodes)
+        minimum_ejection_velocity(case, nodes)
         again.append(time.perf_counter() - start)
-    print(json.dumps({"value": value, "first_s": first, "resolve_s": again}))
+    print(
+        json.dumps(
+            {"value": value, "nodes": nodes, "first_s": first, "resolve_s": again}
+        )
+    )
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

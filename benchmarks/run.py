@@ -3,12 +3,17 @@
 Run from the repository root::
 
     python benchmarks/run.py            # everything (about 11 min on a 2-core CPU)
-    python benchmarks/run.py --quick    # small sizes, few repeats (a few minutes)
+    python benchmarks/run.py --quick    # every section, smallest sizes: a check
     python benchmarks/run.py --skip memory --skip end_to_end
+    python benchmarks/run.py --only latency   # or: python benchmarks/latency.py
 
 Prints a table (measured, target, met?) and writes ``benchmarks/results.json``,
 keeping one entry per device ("cpu: <model>", "gpu: <card>"): a run replaces only
-its own device's entry, so a GPU run lands beside the CPU ones. Every figure is a
+its own device's entry, so a GPU run lands beside the CPU ones. ``--quick`` runs
+every section with the smallest sizes and one repeat, children with the caches
+this process inherits (warm after a first run: a check that the benchmarks still
+run, in seconds per section, not figures to keep) and writes nothing unless
+``--output`` is given. The exit status is 1 when a section failed. Every figure is a
 median with its spread (min, max, quartiles) and the number of repeats. Timings
 on a shared machine are noisy; ratios measured in one run are what count.
 
@@ -19,7 +24,8 @@ This file is the runner; each section is a module beside it (``latency.py``,
 ``cold_start.py``, ``throughput.py``, ``scipy_peer.py``, ``gradient.py``,
 ``end_to_end.py``, ``memory.py``, ``flops.py``, ``levers.py``) with ``measure(ctx)``
 (the section's JSON) and ``rows(sections)`` (its lines of the table); shared
-helpers are in ``_common.py`` and the table's in ``summary.py``.
+helpers are in ``_common.py`` and the table's in ``summary.py``. Each section
+module runs alone too (``python benchmarks/latency.py [--quick]``: ``--only``).
 """
 
 from __future__ import annotations
@@ -104,7 +110,17 @@ def main(argv=None) -> int:
         default=[],
         help=f"skip a section: {', '.join(SECTIONS)}",
     )
-    parser.add_argument("--output", default=str(HERE / "results.json"))
+    parser.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        help="run only these sections (the others count as skipped)",
+    )
+    parser.add_argument(
+        "--output",
+        help="where the results go (default benchmarks/results.json; a quick run "
+        "writes none unless given)",
+    )
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument(
         "--worker-max-steps", type=int, nargs="+", help=argparse.SUPPRESS
@@ -135,14 +151,20 @@ def main(argv=None) -> int:
             )
         )
         return 0
-    skip = {
-        name.strip() for item in args.skip for name in item.split(",") if name.strip()
-    }
-    unknown = skip - set(SECTIONS)
+    skip, only = (
+        {name.strip() for item in items for name in item.split(",") if name.strip()}
+        for items in (args.skip, args.only)
+    )
+    unknown = (skip | only) - set(SECTIONS)
     if unknown:
         parser.error(
-            f"--skip: unknown sections {sorted(unknown)}; choose from {', '.join(SECTIONS)}"
+            f"unknown sections {sorted(unknown)}; choose from {', '.join(SECTIONS)}"
         )
+    if only:
+        skip |= set(SECTIONS) - only
+    output = args.output
+    if output is None and not args.quick:
+        output = str(HERE / "results.json")
     ctx = _Context(args.quick)
     info = machine_info()
     log(f"machine: {device_key(info)}, {info['cores']} cores; quick={args.quick}")
@@ -163,9 +185,10 @@ def main(argv=None) -> int:
             log(f"{name} failed: {type(error).__name__}: {error}")
         sections[name]["section_wall_s"] = time.perf_counter() - start
         log(f"{name} done in {sections[name]['section_wall_s']:.0f} s")
+    failed = [name for name, section in sections.items() if "error" in section]
     key = device_key(info) + (" [quick]" if args.quick else "")
     # Skipped sections keep their figures from this device's previous entry.
-    previous = _previous_entry(Path(args.output), key)
+    previous = _previous_entry(Path(output), key) if output else {}
     for name in sorted(skip):
         if name in previous.get("sections", {}):
             sections[name] = {
@@ -189,9 +212,19 @@ def main(argv=None) -> int:
         "summary": rows,
         "sections": sections,
     }
-    write_results(Path(args.output), key, entry)
-    log(f"wrote {args.output} (entry {key!r})")
-    return 0
+    if output:
+        write_results(Path(output), key, entry)
+        log(f"wrote {output} (entry {key!r})")
+    else:
+        log("quick run: no results written (--output FILE keeps them)")
+    if failed:
+        log(f"failed sections: {', '.join(failed)}")
+    return 1 if failed else 0
+
+
+def main_section(name: str) -> int:
+    """``python benchmarks/NAME.py [options]``: the runner with ``--only NAME``."""
+    return main(["--only", name, *sys.argv[1:]])
 
 
 if __name__ == "__main__":

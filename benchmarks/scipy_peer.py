@@ -4,6 +4,7 @@ DOP853 reference, the matched tolerance and its throughput."""
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -50,16 +51,17 @@ def _errors(results, tight) -> dict:
 
 
 def measure(ctx) -> dict:
-    """The classic loop (solve_ivp per sample) at deployjax's accuracy."""
+    """The classic loop (solve_ivp per sample) at deployjax's accuracy (a quick run:
+    three samples, two tolerances)."""
     import classic
 
     import deployjax as dj
     from deployjax import STATUS_NAMES
 
     case = dispersed_case()
-    n_accuracy = 50 if ctx.quick else 200
-    n_timing = 60 if ctx.quick else 300
-    repeats = 2 if ctx.quick else 3
+    n_accuracy = 3 if ctx.quick else 200
+    n_timing = 3 if ctx.quick else 300
+    repeats = 1 if ctx.quick else 3
     dicts = _sample_dicts(case, max(n_accuracy, n_timing))
     accuracy_dicts = dicts[:n_accuracy]
 
@@ -83,6 +85,8 @@ def measure(ctx) -> dict:
     deployjax_errors = _errors(ours, tight)
 
     rtols = (1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10)
+    if ctx.quick:
+        rtols = (1e-6, 1e-9)
     sweep, chosen = {}, {}
     for method in ("RK45", "DOP853"):
         sweep[method] = {}
@@ -136,7 +140,8 @@ def measure(ctx) -> dict:
     return {
         "samples_accuracy": n_accuracy,
         "samples_timing": n_timing,
-        "tight_reference": "tests/reference.py reference_simulate, DOP853 rtol=atol=1e-12",
+        "tight_reference": "reference_simulate of benchmarks/_scipy_reference.py "
+        "(tests/reference.py's), DOP853 rtol=atol=1e-12",
         "tight_reference_s_per_sample": tight_time / n_accuracy,
         "deployjax_default_errors": deployjax_errors,
         "deployjax_tolerance": {
@@ -192,3 +197,9 @@ def rows(sections: dict) -> list[dict]:
                 TARGETS["scipy_ratio"],
             )
     return out
+
+
+if __name__ == "__main__":
+    from run import main_section
+
+    sys.exit(main_section("scipy"))

@@ -1,7 +1,20 @@
 """The summary table of ``benchmarks/run.py``: each section module's ``rows``
-builds its lines with :class:`Rows`; :func:`print_table` prints them."""
+builds its lines with :class:`Rows`; :func:`print_table` prints them.
+
+Run alone, ``python benchmarks/summary.py [FILE ...]`` prints the tables kept in
+``benchmarks/results.json`` (one per device) and ``benchmarks/first_answer.json``
+(or in the FILEs given) without measuring anything; ``--quick`` changes nothing (it
+is as quick as it gets), for the runner's and the tests' sake.
+"""
 
 from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
 
 
 class Rows(list):
@@ -48,6 +61,10 @@ def print_table(info: dict, rows: list[dict], quick: bool) -> None:
         f"{info['platform']} ({info['device_kind']}); load at start "
         f"{', '.join(f'{x:.2f}' for x in info['load_average_at_start'])}"
     )
+    _print_rows(rows)
+
+
+def _print_rows(rows: list[dict]) -> None:
     widths = [
         max(
             len(r[k])
@@ -64,3 +81,38 @@ def print_table(info: dict, rows: list[dict], quick: bool) -> None:
     for r in rows:
         cells = (r["figure"], r["measured"], r["target"], r["met"])
         print("  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)))
+
+
+def print_file(path: Path) -> int:
+    """Print the tables of a results file of ``run.py`` or ``first_answer.py``;
+    returns how many it printed."""
+    data = json.loads(path.read_text())
+    printed = 0
+    for key, entry in (data.get("devices") or {}).items():
+        print(f"{path.name}, {key}, {entry.get('date')}: {entry.get('command')}")
+        print_table(entry["machine"], entry["summary"], entry.get("quick", False))
+        print()
+        printed += 1
+    if "table" in data:
+        machine = data.get("machine") or {}
+        print(f"{path.name}, {machine.get('date')}: {machine.get('cpu')}")
+        _print_rows(data["table"])
+        print()
+        printed += 1
+    return printed
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="Print the kept benchmark tables.")
+    parser.add_argument("files", nargs="*", type=Path, help="results files")
+    parser.add_argument("--quick", action="store_true", help="(no difference)")
+    args = parser.parse_args(argv)
+    files = args.files or [HERE / "results.json", HERE / "first_answer.json"]
+    printed = sum(print_file(path) for path in files if path.exists())
+    if not printed:
+        print("no benchmark tables found in " + ", ".join(map(str, files)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -19,14 +19,15 @@ from summary import Rows, fmt, get
 
 def measure(ctx) -> dict:
     """Deployments per second of ``monte_carlo`` (vmapped chunks of 1024, default
-    tolerance) on the dispersed default case, after compilation."""
+    tolerance) on the dispersed default case, after compilation (a quick run: one
+    chunk, and only the largest count of pinned processes)."""
     import jax
 
     import deployjax as dj
 
     case = dispersed_case()
-    sizes = (1000, 10000) if ctx.quick else (1000, 10000, 100000)
-    repeats = 2 if ctx.quick else 3
+    sizes = (1000,) if ctx.quick else (1000, 10000, 100000)
+    repeats = 1 if ctx.quick else 3
     out = {
         "case": "deployjax/cases/dispersed.toml (mortar, 5 dispersions)",
         "chunk_size": 1024,
@@ -57,12 +58,15 @@ def measure(ctx) -> dict:
     if jax.devices()[0].platform == "cpu":
         # XLA runs one computation's thunks on a thread pool as large as the
         # process's CPUs; for these small kernels pinned processes do better.
-        n = 20000 if ctx.quick else 100000
+        n = 2048 if ctx.quick else 100000
         out["local_processes_samples"] = n
         out["local_processes"] = {}
-        for count in sorted({1, len(os.sched_getaffinity(0))}):
+        counts = sorted({1, len(os.sched_getaffinity(0))})
+        for count in counts[-1:] if ctx.quick else counts:
             entry = run_local_processes(count, n, repeats)
             out["local_processes"][str(count)] = entry
+            if ctx.quick and "error" in entry:
+                raise RuntimeError(f"{count} pinned processes: {entry['error']}")
             rate = get(entry, "throughput_per_s", "median")
             log(f"  {count} pinned process(es), n={n}: {rate or 0:.0f}/s")
     return out
@@ -171,3 +175,9 @@ def largest_throughput(sections: dict) -> tuple[str, float] | None:
         if median > (largest[1] if largest else 0):
             largest = (f"{count} processes", median)
     return largest
+
+
+if __name__ == "__main__":
+    from run import main_section
+
+    sys.exit(main_section("throughput"))

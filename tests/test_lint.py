@@ -39,8 +39,6 @@ def test_packages_meet_at_public_seams():
     # documented internal namespace (deployjax.internal), never a private module;
     # the tests use optimize's likewise; deployjax never imports optimize.
     private = re.compile(r"^(deployjax|optimize)\._")
-    # The step-count benchmark patches the simulation module's diffrax.
-    allowed = {("benchmarks/flops.py", "deployjax._simulate")}
     offences = []
     for folder in ("optimize", "tests", "benchmarks"):
         for path in sorted((ROOT / folder).rglob("*.py")):
@@ -48,7 +46,6 @@ def test_packages_meet_at_public_seams():
                 f"{path.relative_to(ROOT)}: {module}"
                 for module in _imports(path)
                 if private.match(module)
-                and (str(path.relative_to(ROOT)), module) not in allowed
             ]
     for path in sorted((ROOT / "deployjax").rglob("*.py")):
         offences += [
