@@ -1,6 +1,9 @@
 import copy
+import functools
 import os
+import re
 import shutil
+import sys
 import tempfile
 import tomllib
 from pathlib import Path
@@ -9,6 +12,120 @@ import jax
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+# Runtime checks of the annotations for the test session: every function and Module
+# of deployjax and optimize is decorated as it is imported with
+# ``jaxtyping.jaxtyped(typechecker=...)`` and beartype, which check the arguments and
+# results of each call against their annotations (array shapes and dtypes with
+# jaxtyping's, the rest with beartype; an int is a float, as for mypy). Under a jit
+# they are checked when the function is traced. A program that the store loads from
+# the suite's kept cache is not traced again: for checks inside every program, run
+# with an empty cache (DEPLOYJAX_CACHE_DIR). Subprocesses (the command line run as a
+# process, the notebooks' kernels) are not checked.
+#
+# DEPLOYJAX_TYPECHECK: unset or 1, a violation fails the test (a TypeCheckError),
+# except those of the functions in KNOWN_VIOLATIONS, which are listed after the run;
+# warn, no violation fails a test, each is listed after the run; 0, no checks. A test
+# of deployjax's own refusal of what its annotations rule out turns the checks off
+# around the call (`helpers.without_type_checks`).
+TYPECHECK = os.environ.get("DEPLOYJAX_TYPECHECK", "1").strip().lower()
+
+#: Annotations that calls in the suite contradict, each to be fixed in deployjax's
+#: or optimize's source (issue 30, item 8): their violations are listed after the
+#: run, not failures. An entry is a function, or ``Class.*``: all of a class's.
+KNOWN_VIOLATIONS = {
+    # One segment's row is built with (points,) arrays; annotated as the stacked
+    # (segments, points) Series.
+    "deployjax._simulate.Series.__init__",
+    # Fields have the leading shape of the tracked quantities (the docstring); the
+    # annotations are scalars and Float[Array, "4"].
+    "deployjax._tracking.TensionMinimum.__init__",
+    "deployjax._tracking._TrackerState.__init__",
+    # Each method, of each model, takes "a scalar or an array of altitudes"
+    # (US1976Atmosphere's docstring; test_atmosphere); annotated FloatScalarLike ->
+    # FloatScalar.
+    "deployjax._atmosphere.ConstantAtmosphere.*",
+    "deployjax._atmosphere.MarsAtmosphere.*",
+    "deployjax._atmosphere.US1976Atmosphere.*",
+    # sample_times is converted by jnp.asarray (NumPy arrays, lists); annotated
+    # Float[Array, " samples"] | None.
+    "deployjax._simulate.simulate",
+    # A batch of settings (np.array rtol, test_casefile); annotated FloatScalar.
+    "deployjax._case.Simulation.__init__",
+    "deployjax._leaf.as_leaf",
+    # Elementwise over arrays (the tests' tables and vectorized calls), and a Python
+    # bool or float for Python numbers; annotated FloatScalarLike -> FloatScalar or
+    # BoolScalar.
+    "deployjax._weights.mortar_weight",
+    "deployjax._weights.mortar_weight_extrapolating",
+    "deployjax._relations._arrays",
+    "deployjax._relations.mortar_reaction_load",
+    "deployjax._relations.flight_ejection_feasible",
+    "deployjax._relations.EjectionBalance.__init__",
+    # optimize._evaluator passes a SimpleNamespace of the results (its call has
+    # "type: ignore[arg-type]"); annotated DeploymentResult.
+    "optimize._constraints.margins_from_result",
+    # bounds: "either may be None" (the docstring); annotated tuple[float, float].
+    "optimize._minimum.minimum_design",
+}
+
+#: Violations that fail no test, listed after the run: (function, parameter or
+#: "return") -> (the first test, the message).
+VIOLATIONS: dict[tuple[str, str], tuple[str, str]] = {}
+_VIOLATION = re.compile(r"^\w[\w ]* (\S+)\(\) (?:parameter (\w+)|(return))")
+
+
+class _ListedViolation(TypeError):
+    """A violation to list, not to fail on (beartype raises it)."""
+
+
+def _listed(name: str) -> bool:
+    return TYPECHECK == "warn" or any(
+        name == known or (known.endswith(".*") and name.startswith(known[:-1]))
+        for known in KNOWN_VIOLATIONS
+    )
+
+
+def typechecker(function):
+    """beartype, for ``jaxtyping.jaxtyped``, with the numeric tower (an int is a
+    float); a violation in a function that `_listed` names is recorded in
+    `VIOLATIONS` instead of raised."""
+    from beartype import BeartypeConf, beartype
+
+    if not _listed(f"{function.__module__}.{function.__qualname__}"):
+        return beartype(function, conf=BeartypeConf(is_pep484_tower=True))
+    conf = BeartypeConf(is_pep484_tower=True, violation_type=_ListedViolation)
+    checked = beartype(function, conf=conf)
+
+    def check(*args, **kwargs):
+        try:
+            return checked(*args, **kwargs)
+        except _ListedViolation as violation:
+            message = " ".join(str(violation).split())
+            found = _VIOLATION.match(message)
+            key = (found[1], found[2] or found[3]) if found else (message[:80], "")
+            test = os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0]
+            VIOLATIONS.setdefault(key, (test, message))
+
+    return functools.wraps(function)(check)
+
+
+if TYPECHECK not in ("", "0", "off", "no", "false"):
+    import jaxtyping
+
+    try:
+        import beartype  # noqa: F401
+    except ImportError as missing:
+        raise ImportError(
+            "beartype is in the [test] extra (install it with .[test]); "
+            "DEPLOYJAX_TYPECHECK=0 runs the suite without the runtime type checks"
+        ) from missing
+
+    _early = sorted(
+        name for name in sys.modules if name.split(".")[0] in ("deployjax", "optimize")
+    )
+    assert not _early, f"imported before the type-check hook: {_early}"
+    jaxtyping.install_import_hook(["deployjax", "optimize"], "conftest.typechecker")
 
 # One compilation cache and program store for the suite: every xdist worker and every
 # command-line subprocess inherits it, so a program one test compiles is loaded by the
@@ -70,6 +187,28 @@ if _OWN_CACHE:
     else:  # no writable home: a cache for this run only
         _TEMPORARY_CACHE = True
         os.environ["DEPLOYJAX_CACHE_DIR"] = tempfile.mkdtemp(prefix="deployjax-tests-")
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    """(pytest-xdist, on the controller) A worker's listed violations."""
+    for function, what, test, message in node.workeroutput.get("violations", []):
+        VIOLATIONS.setdefault((function, what), (test, message))
+
+
+def pytest_sessionfinish(session):
+    workeroutput = getattr(session.config, "workeroutput", None)
+    if workeroutput is not None:  # an xdist worker: to the controller
+        workeroutput["violations"] = [[*k, *v] for k, v in VIOLATIONS.items()]
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not VIOLATIONS:
+        return
+    terminalreporter.section(f"annotation violations ({len(VIOLATIONS)})")
+    for (function, what), (test, message) in sorted(VIOLATIONS.items()):
+        terminalreporter.write_line(f"{function} {what} [{test}]")
+        terminalreporter.write_line(f"    {message[:1500]}")
 
 
 def pytest_unconfigure(config):

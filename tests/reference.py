@@ -35,6 +35,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from helpers import set_path  # a case-file dict edited by parameter path
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
@@ -448,17 +449,6 @@ def reference_simulate(
         "solutions": solutions,
         "burn_time": m.burn_time if m.system == "rocket" else None,
     }
-
-
-def set_path(case: dict, path: str, value: float) -> None:
-    """Set the value at a parameter path (``"parachute.sections[0].friction"``) of
-    a case-file dict, in place."""
-    import re
-
-    *head, last = [int(t) if t.isdigit() else t for t in re.findall(r"\w+", path)]
-    for token in head:
-        case = case[token]
-    case[last] = value
 
 
 def reference_monte_carlo(case: dict, samples: dict, system: str | None = None):

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import central_difference
 from scipy.integrate import quad
 
 from deployjax import ConstantAtmosphere, MarsAtmosphere, US1976Atmosphere
@@ -293,10 +294,6 @@ def _methods(atm):
     return [getattr(atm, n) for n in names]
 
 
-def _central_difference(f, z, step=1e-3):
-    return (float(f(z + step)) - float(f(z - step))) / (2 * step)
-
-
 @pytest.mark.parametrize(
     "atm, z", CASES, ids=[f"{type(a).__name__}-{z:.0f}" for a, z in CASES]
 )
@@ -304,7 +301,7 @@ def test_grad_matches_central_differences(atm, z):
     for f in _methods(atm):
         g = float(jax.grad(f)(z))
         assert np.isfinite(g)
-        fd = _central_difference(f, z)
+        fd = central_difference(f, z, 1e-3)
         assert g == pytest.approx(fd, rel=1e-6, abs=1e-12 * abs(float(f(z))))
 
 
@@ -323,7 +320,7 @@ def test_us1976_grad_exactly_at_boundaries(z):
         assert min(abs(float(g) - forward), abs(float(g) - backward)) <= 1e-5 * scale
     # pressure is C1 (dp/dz = -rho g): its gradient matches the central difference
     assert float(jax.grad(US76.pressure_at)(z)) == pytest.approx(
-        _central_difference(US76.pressure_at, z), rel=1e-6
+        central_difference(US76.pressure_at, z, 1e-3), rel=1e-6
     )
 
 

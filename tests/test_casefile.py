@@ -9,6 +9,7 @@ import tomllib
 import jax
 import numpy as np
 import pytest
+from helpers import delete_path, set_path, without_type_checks
 
 import deployjax  # noqa: F401  (enables float64)
 import deployjax as dj
@@ -109,30 +110,8 @@ EXPECTED_DEFAULT = {
 
 
 # --------------------------------------------------------------------------------------
-# Helpers: edit a case dictionary by path.
+# Helpers: edit a case dictionary by path (helpers.set_path, helpers.delete_path).
 # --------------------------------------------------------------------------------------
-
-
-def _split(path):
-    """``"a.b[1].c"`` or ``"a.b.1.c"`` -> ``["a", "b", 1, "c"]``."""
-    return [int(t) if t.isdigit() else t for t in re.findall(r"\w+", path)]
-
-
-def _parent(data, path):
-    *head, last = _split(path)
-    for token in head:
-        data = data[token]
-    return data, last
-
-
-def _set(data, path, value):
-    parent, last = _parent(data, path)
-    parent[last] = value
-
-
-def _delete(data, path):
-    parent, last = _parent(data, path)
-    del parent[last]
 
 
 def default_dict():
@@ -145,9 +124,9 @@ def edited(**changes):
     for path, value in changes.items():
         path = path.replace("__", ".")
         if value is ...:
-            _delete(data, path)
+            delete_path(data, path)
         else:
-            _set(data, path, value)
+            set_path(data, path, value)
     return data
 
 
@@ -636,8 +615,6 @@ BAD_DICTS = {
         edited(atmosphere={"model": "mars"}, flight__altitude=math.inf),
         "flight.altitude: must be finite, got inf",
     ),
-    # not a table at all
-    "not a table": ([1, 2], "a case must be a table"),
 }
 
 
@@ -645,6 +622,14 @@ BAD_DICTS = {
 def test_bad_case_dicts(name):
     data, message = BAD_DICTS[name]
     error = expect_error(data, message)
+    assert isinstance(error, ValueError)
+
+
+def test_a_case_that_is_not_a_table_is_refused():
+    # What the annotation (a Mapping) rules out, refused by case_from_dict itself:
+    # the session's runtime type checks are off for the call.
+    with without_type_checks():
+        error = expect_error([1, 2], "a case must be a table")
     assert isinstance(error, ValueError)
 
 
@@ -703,7 +688,7 @@ RANGE_RULES = [
 @pytest.mark.parametrize(("path", "value", "message"), RANGE_RULES)
 def test_range_rules(path, value, message):
     data = default_dict()
-    _set(data, path, value)
+    set_path(data, path, value)
     expect_error(data, f"{path}: {message}")
 
 
@@ -740,7 +725,7 @@ GOOD_VALUES = [
 @pytest.mark.parametrize(("path", "value"), GOOD_VALUES)
 def test_edge_values_are_accepted(path, value):
     data = default_dict()
-    _set(data, path, value)
+    set_path(data, path, value)
     case_from_dict(data)
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import parameter_difference, run_deployjax, run_python
 
 from deployjax import default_case, set_parameter, simulate
 from deployjax.internal import main
@@ -29,15 +30,6 @@ SIMULATE_KEYS = {
     "max_strain",
     "series",
 }
-
-
-def _run(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "deployjax", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
 
 
 @pytest.mark.parametrize(
@@ -135,17 +127,20 @@ def test_sensitivities_json(capsys):
         "mortar.ejection_velocity",
     } <= paths
     assert not any(p.startswith(("drogue.", "rocket.", "constraints.")) for p in paths)
+
     # Against a central difference of the plain simulation.
-    case = default_case()
-    step = 1e-4
-    plus = simulate(set_parameter(case, "mortar.ejection_velocity", 38.0 + step))
-    minus = simulate(set_parameter(case, "mortar.ejection_velocity", 38.0 - step))
-    fd = (float(plus.deployment_time) - float(minus.deployment_time)) / (2 * step)
-    assert out["deployment_time"]["mortar.ejection_velocity"] == pytest.approx(
-        fd, rel=1e-4
-    )
-    fd = (float(plus.snatch_load) - float(minus.snatch_load)) / (2 * step)
-    assert out["snatch_load"]["mortar.ejection_velocity"] == pytest.approx(fd, rel=1e-4)
+    def outputs(case):
+        result = simulate(case)
+        return {
+            "deployment_time": result.deployment_time,
+            "snatch_load": result.snatch_load,
+        }
+
+    fd = parameter_difference(outputs, default_case(), "mortar.ejection_velocity", 1e-4)
+    for name in ("deployment_time", "snatch_load"):
+        assert out[name]["mortar.ejection_velocity"] == pytest.approx(
+            fd[name], rel=1e-4
+        )
 
 
 def test_sensitivities_table(capsys):
@@ -192,11 +187,11 @@ def test_bad_case_file_exits_2(tmp_path, run_cli, name):
 
 
 def test_missing_file_and_bad_options_exit_2(tmp_path):
-    done = _run("simulate", str(tmp_path / "nope.toml"))
+    done = run_deployjax("simulate", tmp_path / "nope.toml")
     assert done.returncode == 2 and "no such case file" in done.stderr
-    done = _run("simulate", "--system", "catapult")
+    done = run_deployjax("simulate", "--system", "catapult")
     assert done.returncode == 2 and "invalid choice" in done.stderr
-    done = _run("simulate", "--plot", str(tmp_path / "no" / "dir" / "f.png"))
+    done = run_deployjax("simulate", "--plot", tmp_path / "no" / "dir" / "f.png")
     assert done.returncode == 2 and "--plot" in done.stderr
     assert "Traceback" not in done.stderr
 
@@ -306,7 +301,7 @@ def test_ctrl_c_exits_130_with_one_line_and_no_partial_output(tmp_path):
     # SIGINT, so Python's own handler is installed first.
     start = (
         "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)"
-        "; from deployjax._cli import main; sys.exit(main(sys.argv[1:]))"
+        "; from deployjax.internal import main; sys.exit(main(sys.argv[1:]))"
     )
     process = subprocess.Popen(
         [sys.executable, "-c", start, "montecarlo", "-n", "3000000"]
@@ -344,9 +339,7 @@ try:
 except KeyboardInterrupt:
     print("delivered")
 """
-    done = subprocess.run(
-        [sys.executable, "-c", program], capture_output=True, text=True, timeout=60
-    )
+    done = run_python("-c", program, timeout=60)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "delivered"
 
@@ -414,17 +407,9 @@ def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
     # Issue 13, class 10: JAX warns about an entry it cannot read and never writes
     # over it, so the warning came back in every later run. Now: one warning (one
     # line), then the rebuilt entry is read silently.
-    import os
-
-    env = {**os.environ, "DEPLOYJAX_CACHE_DIR": str(tmp_path)}
-
     def simulate_json():
-        return subprocess.run(
-            [sys.executable, "-m", "deployjax", "simulate", "--json"],
-            capture_output=True,
-            text=True,
-            timeout=300,
-            env=env,
+        return run_deployjax(
+            "simulate", "--json", env={"DEPLOYJAX_CACHE_DIR": str(tmp_path)}
         )
 
     first = simulate_json()

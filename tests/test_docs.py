@@ -3,15 +3,10 @@ link and anchor between pages, every cross-reference of the API reference), the
 notebooks are pages with their figures, and the README's links into ``docs/`` name
 files that exist."""
 
-import os
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import ROOT, run_python
 
 
 @pytest.fixture(scope="module")
@@ -19,15 +14,8 @@ def site(tmp_path_factory):
     """The site built from ``docs/`` into a temporary directory."""
     site_dir = tmp_path_factory.mktemp("site")
     # Material for MkDocs prints a notice about MkDocs 2 unless told not to.
-    env = dict(os.environ, NO_MKDOCS_2_WARNING="1")
-    done = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", site_dir],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
+    build = ["-m", "mkdocs", "build", "--strict", "--site-dir", site_dir]
+    done = run_python(*build, cwd=ROOT, env={"NO_MKDOCS_2_WARNING": "1"}, timeout=300)
     assert done.returncode == 0, done.stderr
     return site_dir
 

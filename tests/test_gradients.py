@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import parameter_difference
 
 from deployjax import (
     canonical_case,
@@ -160,6 +161,12 @@ def _values(case):
     return result_jacobian(case, paths=())[0]
 
 
+def _outputs(case, names):
+    """The outputs ``names`` of ``case`` (made canonical), by `_values`."""
+    values = _values(canonical_case(case))
+    return {name: values[name] for name in names}
+
+
 def _jacobian(case):
     """The forward-mode Jacobian deployjax reports, by output and path."""
     return result_jacobian(case)[1]
@@ -207,11 +214,12 @@ def test_gradient_matches_central_difference(cases, system, path):
     # flight-path angle, 2e-5 s/deg) is within the solver's noise (3e-4 off).
     size = abs(value) or 100.0
     step = 1e-5 * size
-    plus = _values(canonical_case(set_parameter(case, path, value + step)))
-    minus = _values(canonical_case(set_parameter(case, path, value - step)))
+    differences = parameter_difference(
+        lambda moved: _outputs(moved, OUTPUTS), case, path, step
+    )
     for name in OUTPUTS:
         ad = jacobian[name][path]
-        fd = (float(plus[name]) - float(minus[name])) / (2 * step)
+        fd = differences[name]
         scale = max(abs(fd), 1e-6 * abs(float(values[name])) / size, 1e-9)
         assert np.isfinite(ad)
         # A load that is the release load at the release (R, constant) carries the
@@ -283,14 +291,14 @@ def test_stall_time_gradient(cases):
     case, _, _ = cases["mortar"]
     case = canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0))
     jac = _jacobian(case)
-    step = 1e-5 * 9.0
-    plus = _values(
-        canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0 + step))
+    names = ("deployment_time", "deployed_length")
+    differences = parameter_difference(
+        lambda moved: _outputs(moved, names),
+        case,
+        "mortar.ejection_velocity",
+        1e-5 * 9.0,
     )
-    minus = _values(
-        canonical_case(set_parameter(case, "mortar.ejection_velocity", 9.0 - step))
-    )
-    for name in ("deployment_time", "deployed_length"):
-        fd = (float(plus[name]) - float(minus[name])) / (2 * step)
+    for name in names:
+        fd = differences[name]
         ad = jac[name]["mortar.ejection_velocity"]
         assert abs(ad - fd) <= 1e-4 * abs(fd), (name, ad, fd)

@@ -2,14 +2,12 @@
 model of eq. (C1), eq. (C2), the two-point solution (C4)-(C5) with both roots, and the
 least-squares identification of F_fr and K with its uncertainty."""
 
-import json
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import deployjax_json
 from scipy.integrate import solve_ivp
 
 import deployjax as dj
@@ -317,21 +315,10 @@ def test_bad_measurement_files(tmp_path, name):
         read_measurements(path)
 
 
-def _run(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "deployjax", *args],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-
-
 def test_cli_ground_test_csv_and_fit(tmp_path):
     # The installed console script (its exit statuses are what a shell sees).
     csv = tmp_path / "test.csv"
-    done = _run("ground-test", "--json", "--csv", str(csv))
-    assert done.returncode == 0, done.stderr
-    out = json.loads(done.stdout)
+    out = deployjax_json("ground-test", "--json", "--csv", csv)
     assert out["status"] == "full_stretch"
     data = read_measurements(csv)
     assert set(data) == {"t", "x", "rate"}
@@ -346,9 +333,7 @@ def test_cli_ground_test_csv_and_fit(tmp_path):
         )
     )
     plot = tmp_path / "fit.png"
-    done = _run("fit", str(GROUND_CASE), str(noisy), "--json", "--plot", str(plot))
-    assert done.returncode == 0, done.stderr
-    out = json.loads(done.stdout)
+    out = deployjax_json("fit", GROUND_CASE, noisy, "--json", "--plot", plot)
     assert set(out) == {"sections", "residual_rms", "points"}
     assert [s["name"] for s in out["sections"]] == ["suspension lines", "canopy"]
     lines = out["sections"][0]

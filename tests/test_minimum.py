@@ -3,11 +3,10 @@ constraint against an independent scipy root of the scipy reference model, and i
 implicit-function-theorem sensitivities against re-solved minima."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from helpers import parameter_difference, run_deployjax
 from reference import reference_simulate
 from scipy.optimize import brentq
 
@@ -83,19 +82,15 @@ def _check_ift(case, variable, paths, rel=1e-6):
     relative) of minima re-solved to 1e-12 (relative tolerance ``rel``; the
     differences' own error is ~1e-8, measured with steps of 1e-4 and 1e-5)."""
     design = minimum_design(case, variable=variable)
+
+    def value(moved):
+        return minimum_design(
+            moved, variable=variable, sensitivities=False, xtol=1e-12
+        ).value
+
     for path in paths:
-        p = float(dj.get_parameter(case, path))
-        step = 1e-4 * (abs(p) or 1.0)
-        plus, minus = (
-            minimum_design(
-                dj.set_parameter(case, path, p + sign * step),
-                variable=variable,
-                sensitivities=False,
-                xtol=1e-12,
-            )
-            for sign in (1, -1)
-        )
-        fd = (plus.value - minus.value) / (2 * step)
+        step = 1e-4 * (abs(float(dj.get_parameter(case, path))) or 1.0)
+        fd = parameter_difference(value, case, path, step)
         assert design.sensitivities[path] == pytest.approx(fd, rel=rel), path
     return design
 
@@ -254,12 +249,7 @@ def test_cli_minimum_text_and_bad_variable(capsys):
     assert main(["minimum"]) == 0
     text = capsys.readouterr().out
     assert "binding constraint: min_tension" in text and "infeasible" in text
-    bad = subprocess.run(
-        [sys.executable, "-m", "deployjax", "minimum", "--variable", "vehicle.mas"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    bad = run_deployjax("minimum", "--variable", "vehicle.mas")
     assert bad.returncode == 2 and "vehicle.mas" in bad.stderr
     assert "Traceback" not in bad.stderr
     for options, message in (

@@ -8,14 +8,18 @@ import dataclasses
 import json
 import os
 import re
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
 import jax
 import numpy as np
 import pytest
+from helpers import (
+    deployjax_json,
+    parameter_difference,
+    run_deployjax,
+    run_python,
+)
 from reference import reference_monte_carlo, reference_simulate
 from scipy import special, stats
 from scipy.integrate import quad
@@ -123,14 +127,8 @@ np.savez({str(tmp_path / "four.npz")!r}, values=r.values, status=r.status,
          deployment_time=r.deployment_time, min_tension=r.min_tension,
          rate_at_end=r.rate_at_end)
 """
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
-    done = subprocess.run(
-        [sys.executable, "-c", script],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
+    done = run_python("-c", script, env=env)
     assert done.returncode == 0, done.stderr[-3000:]
     four = np.load(tmp_path / "four.npz")
     np.testing.assert_array_equal(four["status"], run16.status)
@@ -373,15 +371,10 @@ def test_two_processes_give_the_same_results(run16, tmp_path, capsys):
         assert "--processes: must be between 1 and" in capsys.readouterr().err
     common = ["-n", str(N), "--seed", "3", "--chunk-size", str(CHUNK)]
     csv_path = tmp_path / "two.csv"
-    done = subprocess.run(
-        [sys.executable, "-m", "deployjax", "montecarlo", *common]
-        + ["--json", "--samples", str(csv_path), "--processes", "2"],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    # One JSON document: only process 0 reports.
+    combined = deployjax_json(
+        "montecarlo", *common, "--json", "--samples", csv_path, "--processes", "2"
     )
-    assert done.returncode == 0, done.stderr[-3000:]
-    combined = json.loads(done.stdout)  # one JSON document: only process 0 reports
     assert combined["samples"] == N
     assert combined["outcomes"] == run16.outcomes()
     rows = [line.split(",") for line in csv_path.read_text().splitlines()[1:]]
@@ -455,16 +448,10 @@ def test_bad_distributed_environment_exits_2(
 def test_import_never_reads_the_distributed_environment():
     # `import deployjax` (and optimize) in a fresh process whose job variables are
     # all wrong: nothing is read, nothing printed.
-    env = {**os.environ, "DEPLOYJAX_COORDINATOR": "localhost"}
+    env = {"DEPLOYJAX_COORDINATOR": "localhost"}
     env |= {"DEPLOYJAX_NUM_PROCESSES": "two", "DEPLOYJAX_PROCESS_ID": "2"}
     env |= {"DEPLOYJAX_CPUS": "9999"}
-    imported = subprocess.run(
-        [sys.executable, "-c", "import deployjax, optimize"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env=env,
-    )
+    imported = run_python("-c", "import deployjax, optimize", env=env, timeout=120)
     assert imported.returncode == 0 and imported.stderr == ""
 
 
@@ -496,19 +483,13 @@ def test_failure_probability_sensitivity(default_dict):
     n, seed = 160, 2
     result = dj.failure_sensitivity(case, paths, n, seed=seed)
     gradient = result["gradient"]["slack"]
+
+    def smoothed(moved):
+        return dj.failure_sensitivity(moved, paths, n, seed=seed)["smoothed"]["slack"]
+
     for path in paths:
-        value = float(dj.get_parameter(case, path))
-        h = 1e-5 * value
-        up, down = (
-            dj.failure_sensitivity(
-                dj.set_parameter(case, path, value + s * h),
-                paths,
-                n,
-                seed=seed,
-            )["smoothed"]["slack"]
-            for s in (1, -1)
-        )
-        assert gradient[path] == pytest.approx((up - down) / (2 * h), rel=1e-4), path
+        fd = parameter_difference(smoothed, case, path, rel_step=1e-5)
+        assert gradient[path] == pytest.approx(fd, rel=1e-4), path
     # v* from the independent scipy model (brentq on its minimum tension), not a
     # constant copied from deployjax's output.
     reference_case = copy.deepcopy(default_dict)
@@ -607,12 +588,8 @@ def test_every_sample_failing_gives_valid_statistics(tmp_path):
     assert quantiles["min_tension"]["p50"] == pytest.approx(
         np.median(result.min_tension), rel=1e-12
     )
-    run = subprocess.run(
-        [sys.executable, "-m", "deployjax", "montecarlo", str(weak), "-n", "24"]
-        + ["--chunk-size", "8", "--seed", "2", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    run = run_deployjax(
+        "montecarlo", weak, "-n", "24", "--chunk-size", "8", "--seed", "2", "--json"
     )
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout)  # valid JSON: no NaN
@@ -827,17 +804,15 @@ def test_smoothed_snatch_probability_tends_to_the_count(snatch_case, snatch_run)
     # draws).
     gradient = smoothed["gradient"]["snatch"][velocity]
     assert gradient > 0
-    h = 1e-5 * 42.0
-    up, down = (
-        dj.failure_sensitivity(
-            dj.set_parameter(snatch_case, velocity, 42.0 + s * h),
-            [velocity],
-            SNATCH_N,
-            seed=SNATCH_SEED,
-        )["smoothed"]["snatch"]
-        for s in (1, -1)
+    fd = parameter_difference(
+        lambda moved: dj.failure_sensitivity(
+            moved, [velocity], SNATCH_N, seed=SNATCH_SEED
+        )["smoothed"]["snatch"],
+        snatch_case,
+        velocity,
+        1e-5 * 42.0,
     )
-    assert gradient == pytest.approx((up - down) / (2 * h), rel=1e-4)
+    assert gradient == pytest.approx(fd, rel=1e-4)
     # In the limit of tiny widths each smoothed indicator is the rule itself: the
     # smoothed probabilities equal the counts (no sample lies within 1e-6 of a
     # limit: the nearest snatch load is 9.6 N away).

@@ -29,12 +29,13 @@ from pathlib import Path
 
 import nbformat
 import pytest
+from helpers import ROOT
 from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
 from nbclient import NotebookClient
 
 KERNEL_NAME = "python3"
 CELL_TIMEOUT = 600  # seconds per cell
-NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
+NOTEBOOK_DIR = ROOT / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 
 

@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import parameter_difference
 from reference import reference_simulate
 
 import deployjax as dj
@@ -185,13 +186,9 @@ def test_objective_gradient_matches_finite_differences(default_dict, system):
         "parachute.sections[1].mass",
         "optimize.structure_weight_per_reaction_load",
     ]:
-        value = float(dj.get_parameter(case, path))
-        h = 1e-6 * abs(value)
-        up = float(objective(dj.set_parameter(case, path, value + h)))
-        down = float(objective(dj.set_parameter(case, path, value - h)))
-        assert gradient[path] == pytest.approx(
-            (up - down) / (2 * h), rel=1e-6, abs=1e-9
-        )
+        h = 1e-6 * abs(float(dj.get_parameter(case, path)))
+        fd = parameter_difference(objective, case, path, h)
+        assert gradient[path] == pytest.approx(fd, rel=1e-6, abs=1e-9)
 
 
 @pytest.mark.parametrize("system", SYSTEMS)

@@ -8,33 +8,19 @@ statuses a shell sees."""
 
 import json
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from helpers import run_deployjax
 
 from deployjax import default_case_text
 from deployjax.internal import OutputError, check_outputs, plot_formats
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _run(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "deployjax", *args],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        cwd=cwd,
-    )
 
 
 @pytest.fixture(scope="module")
 def ground_test_record(tmp_path_factory):
     """A ground test record of the default case (CSV), made once."""
     path = tmp_path_factory.mktemp("record") / "record.csv"
-    done = _run("ground-test", "--csv", str(path))
+    done = run_deployjax("ground-test", "--csv", path)
     assert done.returncode == 0, done.stderr
     return path.read_bytes()
 
@@ -90,7 +76,7 @@ def test_bad_outputs_are_refused_before_the_work(files, run_cli, command, messag
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
 def test_a_write_that_fails_after_the_work_keeps_the_result():
     # /dev/full passes every check (it exists and is writable) and refuses data.
-    done = _run("ground-test", "--json", "--csv", "/dev/full")
+    done = run_deployjax("ground-test", "--json", "--csv", "/dev/full")
     assert done.returncode == 1, done.stderr
     assert json.loads(done.stdout)["status"] == "full_stretch"  # the result first
     assert done.stderr.strip().splitlines() == [

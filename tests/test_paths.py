@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import parameter_difference
 
 import deployjax  # noqa: F401  (enables float64)
 from deployjax import (
@@ -321,12 +322,9 @@ def test_gradient_by_path_against_finite_differences(case):
         return c.vehicle.mass * jnp.sin(c.parachute.sections[1].length) / c.bag.area
 
     by_path = gradient_by_path(jax.grad(f)(case), case)
-    h = 1e-6
     for path in ("vehicle.mass", "parachute.sections[1].length", "bag.area"):
-        x = float(get_parameter(case, path))
-        up = f(set_parameter(case, path, x + h))
-        down = f(set_parameter(case, path, x - h))
-        assert by_path[path] == pytest.approx(float(up - down) / (2 * h), rel=1e-6)
+        fd = parameter_difference(f, case, path, 1e-6)
+        assert by_path[path] == pytest.approx(fd, rel=1e-6)
 
 
 def test_gradient_by_path_rejects_batches(case):

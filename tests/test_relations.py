@@ -5,13 +5,12 @@ the balances (D2)-(D5)."""
 import itertools
 import json
 import math
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import central_difference, deployjax_json, run_deployjax
 from scipy.optimize import fsolve
 
 import deployjax  # noqa: F401  (enables float64)
@@ -42,23 +41,14 @@ EJECTION = {
 EJECTION_ARGS = tuple(EJECTION)
 
 
-def central_difference(f, args, i, rel_step=1e-6):
-    """d f / d args[i] by a central difference with a relative step."""
-    x = args[i]
-    h = rel_step * max(abs(x), 1.0)
-    up = list(args)
-    down = list(args)
-    up[i] = x + h
-    down[i] = x - h
-    return (float(f(*up)) - float(f(*down))) / (2.0 * h)
-
-
 def check_gradients(f, args, rel=1e-6, abs_=1e-9):
     """jax.grad of ``f`` with respect to each of ``args`` against finite differences."""
     args = tuple(float(a) for a in args)
     grads = jax.grad(f, argnums=tuple(range(len(args))))(*args)
     for i, g in enumerate(grads):
-        expected = central_difference(f, args, i)
+        expected = central_difference(
+            lambda x, i=i: f(*args[:i], x, *args[i + 1 :]), args[i]
+        )
         assert float(g) == pytest.approx(expected, rel=rel, abs=abs_), (i, args)
 
 
@@ -386,19 +376,8 @@ def _cli_args(**overrides):
     return out
 
 
-def _run(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "deployjax", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-
-
 def test_cli_flight_velocity_json():
-    done = _run(*_cli_args(), "--json")
-    assert done.returncode == 0, done.stderr
-    out = json.loads(done.stdout)
+    out = deployjax_json(*_cli_args(), "--json")
     assert set(out) == {"flight_ejection_velocity"}
     # sqrt(1434.4) m/s, as in test_flight_ejection_velocity_by_hand
     assert out["flight_ejection_velocity"] == pytest.approx(37.87347356660067, 1e-12)
@@ -411,7 +390,7 @@ def test_cli_flight_velocity_text(capsys):
 
 
 def test_cli_flight_velocity_help():
-    done = _run("flight-velocity", "--help")
+    done = run_deployjax("flight-velocity", "--help")
     assert done.returncode == 0
     assert "usage: deployjax flight-velocity" in done.stdout
     for option, unit in [
@@ -427,7 +406,7 @@ def test_cli_flight_velocity_help():
     ]:
         assert option in done.stdout and unit in done.stdout, option
     assert "Exit status" in done.stdout
-    top = _run("--help")
+    top = run_deployjax("--help")
     assert "flight-velocity" in top.stdout
 
 
@@ -443,7 +422,7 @@ def test_cli_flight_velocity_help():
     ],
 )
 def test_cli_flight_velocity_bad_value(override, message):
-    done = _run(*_cli_args(**override))
+    done = run_deployjax(*_cli_args(**override))
     assert done.returncode == 2
     assert "Traceback" not in done.stderr
     lines = done.stderr.strip().splitlines()
@@ -462,7 +441,7 @@ def test_cli_flight_velocity_zero_pressures_allowed(capsys):
 def test_cli_flight_velocity_missing_option():
     args = _cli_args()
     i = args.index("--stroke")
-    done = _run(*(args[:i] + args[i + 2 :]))
+    done = run_deployjax(*(args[:i] + args[i + 2 :]))
     assert done.returncode == 2
     assert "Traceback" not in done.stderr
     assert "--stroke" in done.stderr
@@ -470,7 +449,7 @@ def test_cli_flight_velocity_missing_option():
 
 def test_cli_flight_velocity_infeasible():
     # braces: 900 - 2 * 101325 * 0.05 * 1 / 10 = 900 - 1013.25 < 0
-    done = _run(
+    done = run_deployjax(
         *_cli_args(ground_pressure=0.0, flight_pressure=101325.0, stroke=1.0),
         "--json",
     )

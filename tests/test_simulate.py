@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import parameter_difference
 from reference import reference_simulate
 
 import deployjax
@@ -17,7 +18,6 @@ from deployjax import (
     case_from_dict,
     get_parameter,
     segment_at,
-    set_parameter,
     simulate,
     simulate_case,
     status_name,
@@ -434,10 +434,11 @@ def test_interior_minimum_of_tension(default_dict):
     )
     # Its derivative is the envelope-theorem one: check against finite differences.
     jacobian = result_jacobian(case)[1]["min_tension"]
+
+    def min_tension(moved):
+        return simulate(moved, save_series=False).min_tension
+
     for path in ("drogue.drag_area", "parachute.sections[1].friction", "vehicle.mass"):
-        p = float(get_parameter(case, path))
-        step = 1e-5 * p
-        plus = simulate(set_parameter(case, path, p + step), save_series=False)
-        minus = simulate(set_parameter(case, path, p - step), save_series=False)
-        fd = (float(plus.min_tension) - float(minus.min_tension)) / (2 * step)
+        step = 1e-5 * float(get_parameter(case, path))
+        fd = parameter_difference(min_tension, case, path, step)
         assert abs(jacobian[path] - fd) <= 1e-4 * abs(fd)

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 from elastic_reference import quasi_static_reference, resolved_reference
+from helpers import run_deployjax
 from reference import reference_simulate
 
 import deployjax as dj
@@ -436,21 +437,13 @@ def test_a_release_load_needs_a_canopy_section(default_dict):
 
 
 def test_a_bad_release_load_exits_2_from_the_command_line(default_dict, tmp_path):
-    import subprocess
-    import sys
-
     import tomli_w
 
     data = copy.deepcopy(default_dict)
     data["bag"]["canopy_release_load"] = -1.0
     path = tmp_path / "bad.toml"
     path.write_text(tomli_w.dumps(data))
-    done = subprocess.run(
-        [sys.executable, "-m", "deployjax", "simulate", str(path), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    done = run_deployjax("simulate", path, "--json")
     assert done.returncode == 2
     assert "bag.canopy_release_load: must be >= 0" in done.stderr
     assert "Traceback" not in done.stderr

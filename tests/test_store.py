@@ -12,6 +12,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from helpers import ROOT, run_python
 
 import deployjax as dj
 from deployjax import canonical_case
@@ -23,8 +24,6 @@ from deployjax.internal import (
     result_tangent,
 )
 from deployjax.internal import simulate_jit as _simulate_jit
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _leaves_equal(a, b) -> bool:
@@ -148,12 +147,12 @@ def _child(cache: Path, system: str = "drogue", **env) -> dict:
     ``"small"``, calls a small stored function) with ``cache`` as its cache."""
     with tempfile.TemporaryDirectory(prefix="deployjax-test-module-") as module:
         (Path(module) / "small_program.py").write_text(_SMALL)
-        done = subprocess.run(
-            [sys.executable, "-c", _CHILD, system, module],
-            env={**os.environ, "DEPLOYJAX_CACHE_DIR": str(cache), **env},
-            capture_output=True,
-            text=True,
-            timeout=600,
+        done = run_python(
+            "-c",
+            _CHILD,
+            system,
+            module,
+            env={"DEPLOYJAX_CACHE_DIR": str(cache), **env},
             cwd=ROOT,
         )
     assert done.returncode == 0, done.stderr[-3000:]

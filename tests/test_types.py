@@ -8,27 +8,15 @@ reading JAX's and NumPy's annotations), a warm one a second or two."""
 
 import importlib.util
 import os
-import subprocess
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import ROOT, run_python
 
 
 def test_mypy():
     assert importlib.util.find_spec("mypy") is not None, (
         "mypy is in the [test] extra; install it with .[test]"
     )
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "mypy",
-            "--cache-dir",
-            str(Path(os.environ["DEPLOYJAX_CACHE_DIR"]) / "mypy"),
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
+    cache = Path(os.environ["DEPLOYJAX_CACHE_DIR"]) / "mypy"
+    done = run_python("-m", "mypy", "--cache-dir", cache, cwd=ROOT, timeout=None)
     assert done.returncode == 0, done.stdout + done.stderr

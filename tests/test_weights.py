@@ -8,6 +8,7 @@ import equinox as eqx
 import jax
 import numpy as np
 import pytest
+from helpers import central_difference
 
 import deployjax  # noqa: F401  (enables float64)
 from deployjax import STANDARD_GRAVITY as G0
@@ -56,11 +57,6 @@ def data(**tables):
     out = tomllib.loads(default_case_text())
     out.update(tables)
     return out
-
-
-def central_difference(f, x, rel_step=1e-6):
-    h = rel_step * max(abs(x), 1.0)
-    return (float(f(x + h)) - float(f(x - h))) / (2.0 * h)
 
 
 # --------------------------------------------------------------------------------------

@@ -1,0 +1,154 @@
+"""What several test modules share: running the command line (or Python) as a process
+of its own, central differences, editing a case-file dict by parameter path, and
+turning the session's runtime checks of annotations off around a call.
+
+Test modules import it as ``from helpers import ...`` (pytest puts ``tests/`` on
+``sys.path``, as for ``reference.py``). It imports neither deployjax nor optimize
+(conftest.py installs the type-check hook before they are first imported) nor JAX
+at import time: ``reference.py``, plain NumPy and SciPy, uses it too."""
+
+import contextlib
+import json
+import os
+import re
+import subprocess
+import sys
+from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+#: The repository's root.
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# --------------------------------------------------------------------------------------
+# Processes of their own.
+# --------------------------------------------------------------------------------------
+
+
+def run_python(
+    *args: object,
+    env: Mapping[str, str] | None = None,
+    cwd: str | os.PathLike | None = None,
+    timeout: float = 600,
+) -> subprocess.CompletedProcess[str]:
+    """``python ARGS...`` with this interpreter, as a process of its own: its exit
+    status, stdout and stderr (text). ``env``: variables set (or replaced) in this
+    process's environment for it."""
+    return subprocess.run(
+        [sys.executable, *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+        env=None if env is None else {**os.environ, **env},
+    )
+
+
+def run_deployjax(*args: object, **options: Any) -> subprocess.CompletedProcess[str]:
+    """``deployjax ARGS...`` (``python -m deployjax``) as a process of its own, where
+    the process matters: the exit status a shell sees, what reaches stdout and
+    stderr, what is imported. (The fixture ``run_cli`` runs the command line's
+    ``main`` in the test's process, without a process's seconds of imports.)
+    ``options``: those of `run_python`."""
+    return run_python("-m", "deployjax", *args, **options)
+
+
+def deployjax_json(*args: object, **options: Any) -> Any:
+    """The JSON document that ``deployjax ARGS...`` (a process of its own, as
+    `run_deployjax`) prints; fails the test unless it exits with status 0."""
+    done = run_deployjax(*args, **options)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout)
+
+
+# --------------------------------------------------------------------------------------
+# Central differences.
+# --------------------------------------------------------------------------------------
+
+
+def central_difference(
+    f: Callable[[float], Any],
+    x: float,
+    step: float | None = None,
+    *,
+    rel_step: float = 1e-6,
+) -> Any:
+    """d f / d x at ``x`` by a central difference, ``(f(x + h) - f(x - h)) / 2h``:
+    a float, or for an ``f`` that returns a pytree of scalars (a dict of outputs, a
+    tuple) the same pytree of floats. ``h`` is ``step``, else ``rel_step`` times
+    ``max(|x|, 1)``."""
+    import jax
+
+    h = rel_step * max(abs(x), 1.0) if step is None else step
+    up, down = f(x + h), f(x - h)
+    return jax.tree.map(lambda u, d: (float(u) - float(d)) / (2 * h), up, down)
+
+
+def parameter_difference(
+    f: Callable[[Any], Any],
+    case: Any,
+    path: str,
+    step: float | None = None,
+    *,
+    rel_step: float = 1e-6,
+) -> Any:
+    """d f(case) / d (the parameter of ``case`` at ``path``) by a central difference
+    (`central_difference`; ``deployjax.set_parameter`` moves the parameter)."""
+    from deployjax import get_parameter, set_parameter
+
+    return central_difference(
+        lambda value: f(set_parameter(case, path, value)),
+        float(get_parameter(case, path)),
+        step,
+        rel_step=rel_step,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# A case-file dict edited by parameter path.
+# --------------------------------------------------------------------------------------
+
+
+def split_path(path: str) -> list[str | int]:
+    """``"a.b[1].c"`` or ``"a.b.1.c"`` -> ``["a", "b", 1, "c"]``."""
+    return [int(t) if t.isdigit() else t for t in re.findall(r"\w+", path)]
+
+
+def _parent(data: Any, path: str) -> tuple[Any, str | int]:
+    *head, last = split_path(path)
+    for token in head:
+        data = data[token]
+    return data, last
+
+
+def set_path(data: Any, path: str, value: Any) -> None:
+    """Set the value at a parameter path (``"parachute.sections[0].friction"``) of
+    a case-file dict, in place."""
+    parent, last = _parent(data, path)
+    parent[last] = value
+
+
+def delete_path(data: Any, path: str) -> None:
+    """Remove the entry at a parameter path of a case-file dict, in place."""
+    parent, last = _parent(data, path)
+    del parent[last]
+
+
+# --------------------------------------------------------------------------------------
+# The session's runtime checks of annotations (conftest.py).
+# --------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def without_type_checks() -> Iterator[None]:
+    """The runtime checks of annotations (conftest.py's hook) turned off inside: for
+    a test of deployjax's own refusal of an argument its annotations rule out."""
+    import jaxtyping
+
+    previous = jaxtyping.config.jaxtyping_disable
+    jaxtyping.config.update("jaxtyping_disable", True)
+    try:
+        yield
+    finally:
+        jaxtyping.config.update("jaxtyping_disable", previous)
