@@ -6,6 +6,13 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 FloatScalar = Float[Array, ""]
 #: Anything that converts to a real scalar: a Python float, a NumPy or JAX scalar.
 FloatScalarLike = float | int | Float[ArrayLike, ""]
+#: A real number or an array of them, for what acts elementwise (the report's
+#: relations, the atmosphere models): any shape, the arguments broadcast together.
+FloatLike = float | int | Float[ArrayLike, "..."]
+#: What an elementwise function returns: the broadcast shape of its arguments.
+FloatArray = Float[Array, "..."]
+#: A boolean array of any shape (an elementwise test).
+BoolArray = Bool[Array, "..."]
 #: A boolean scalar array.
 BoolScalar = Bool[Array, ""]
 #: An integer scalar array.
@@ -17,8 +24,12 @@ State = Float[Array, "4"]
 __all__ = [
     "Array",
     "ArrayLike",
+    "Bool",
+    "BoolArray",
     "BoolScalar",
     "Float",
+    "FloatArray",
+    "FloatLike",
     "FloatScalar",
     "FloatScalarLike",
     "IntScalar",

@@ -190,7 +190,7 @@ def minimum_design(
     *,
     system: str | None = None,
     variable: str | None = None,
-    bounds: tuple[float, float] | None = None,
+    bounds: tuple[float | None, float | None] | None = None,
     grid: int = 24,
     xtol: float = 1e-9,
     sensitivities: bool = True,

@@ -39,14 +39,14 @@ class Series(eqx.Module):
             (N, N/s); None otherwise.
     """
 
-    time: Float[Array, "segments points"]
-    state: Float[Array, "segments points 4"]
-    tension: Float[Array, "segments points"]
+    time: Float[Array, "*segments points"]
+    state: Float[Array, "*segments points 4"]
+    tension: Float[Array, "*segments points"]
     valid: Array
-    state_rate: Float[Array, "segments points 4"]
-    tension_rate: Float[Array, "segments points"]
-    bag_tension: Float[Array, "segments points"] | None = None
-    bag_tension_rate: Float[Array, "segments points"] | None = None
+    state_rate: Float[Array, "*segments points 4"]
+    tension_rate: Float[Array, "*segments points"]
+    bag_tension: Float[Array, "*segments points"] | None = None
+    bag_tension_rate: Float[Array, "*segments points"] | None = None
 
 
 class Samples(eqx.Module):

@@ -28,7 +28,7 @@ from .._model.dynamics import (
 )
 from .._runtime.checks import checks_as_nan
 from .._runtime.store import StoredFunction
-from .._types import Array, Float
+from .._types import ArrayLike, Float
 from .status import Status
 
 if TYPE_CHECKING:
@@ -135,7 +135,7 @@ def simulate_case(
     *,
     save_series: bool = True,
     dynamics: AbstractDynamics = FLIGHT,
-    sample_times: Float[Array, " samples"] | None = None,
+    sample_times: Float[ArrayLike, " samples"] | None = None,
     adjoint: "diffrax.AbstractAdjoint | None" = None,
 ) -> DeploymentResult:
     """Simulate the deployment of ``case`` with its ``deployment.system``.
@@ -267,7 +267,7 @@ def simulate(
     *,
     save_series: bool = True,
     dynamics: AbstractDynamics = FLIGHT,
-    sample_times: Float[Array, " samples"] | None = None,
+    sample_times: Float[ArrayLike, " samples"] | None = None,
     adjoint: "diffrax.AbstractAdjoint | None" = None,
 ) -> DeploymentResult:
     """Simulate the deployment of ``case`` (jitted

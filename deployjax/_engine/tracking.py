@@ -22,7 +22,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._model.dynamics import tension_and_rate
-from .._types import Array, Float, FloatScalar
+from .._types import Array, Bool, Float
 from .hermite import hermite_coefficients
 
 __all__ = [
@@ -83,11 +83,11 @@ class TensionMinimum(eqx.Module):
         step_time, step_state: start of the step holding an interior minimum.
     """
 
-    value: FloatScalar
-    time: FloatScalar
-    interior: Array
-    step_time: FloatScalar
-    step_state: Float[Array, "4"]
+    value: Float[Array, "*tracked"]
+    time: Float[Array, "*tracked"]
+    interior: Bool[Array, "*tracked"]
+    step_time: Float[Array, "*tracked"]
+    step_state: Float[Array, "*tracked 4"]
 
     def update(self, value, time, interior, step_time, step_state) -> "TensionMinimum":
         """This minimum or the candidate, whichever is smaller (the earlier on ties),
@@ -116,12 +116,12 @@ class _TrackerState(eqx.Module):
     minimum: TensionMinimum  # over t0 and every settled step
     # The last accepted step: its start (time, state, T_V, dT_V/dt) and its end's
     # T_V and dT_V/dt (its end time and state are the next step's t0 and y0).
-    start_time: FloatScalar
+    start_time: Float[Array, ""]
     start_state: Float[Array, "4"]
-    start_tension: FloatScalar
-    start_slope: FloatScalar
-    end_tension: FloatScalar
-    end_slope: FloatScalar
+    start_tension: Float[Array, "*tracked"]
+    start_slope: Float[Array, "*tracked"]
+    end_tension: Float[Array, "*tracked"]
+    end_slope: Float[Array, "*tracked"]
 
 
 class TrackingSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolver):

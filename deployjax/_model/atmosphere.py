@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._types import FloatScalar, FloatScalarLike
+from .._types import FloatArray, FloatLike, FloatScalar
 from .leaf import as_leaf
 
 
@@ -23,11 +23,11 @@ class AbstractAtmosphere(eqx.Module):
     model: ClassVar[str]
 
     @abc.abstractmethod
-    def density_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def density_at(self, altitude: FloatLike) -> FloatArray:
         """Density (kg/m^3) at ``altitude`` (m)."""
 
     @abc.abstractmethod
-    def pressure_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def pressure_at(self, altitude: FloatLike) -> FloatArray:
         """Static pressure (Pa) at ``altitude`` (m)."""
 
 
@@ -44,10 +44,10 @@ class ConstantAtmosphere(AbstractAtmosphere):
     density: FloatScalar = eqx.field(converter=as_leaf)
     pressure: FloatScalar = eqx.field(converter=as_leaf)
 
-    def density_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def density_at(self, altitude: FloatLike) -> FloatArray:
         return self.density + 0.0 * jnp.asarray(altitude, dtype=float)
 
-    def pressure_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def pressure_at(self, altitude: FloatLike) -> FloatArray:
         return self.pressure + 0.0 * jnp.asarray(altitude, dtype=float)
 
 
@@ -150,7 +150,7 @@ class US1976Atmosphere(AbstractAtmosphere):
     model: ClassVar[str] = "us1976"
 
     @staticmethod
-    def _layer(altitude: FloatScalarLike):
+    def _layer(altitude: FloatLike):
         """Geopotential height (m') and the base values of its layer."""
         z = jnp.asarray(altitude, dtype=float)
         h = _US76_R0 * z / (_US76_R0 + z)
@@ -166,7 +166,7 @@ class US1976Atmosphere(AbstractAtmosphere):
         return h, h_base, t_base, p_base, lapse
 
     @classmethod
-    def _molecular_temperature_and_pressure(cls, altitude: FloatScalarLike):
+    def _molecular_temperature_and_pressure(cls, altitude: FloatLike):
         h, h_base, t_base, p_base, lapse = cls._layer(altitude)
         dh = h - h_base
         t_m = t_base + lapse * dh
@@ -182,7 +182,7 @@ class US1976Atmosphere(AbstractAtmosphere):
         pressure = jnp.where(isothermal, p_exponential, p_power)
         return t_m, pressure
 
-    def temperature_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def temperature_at(self, altitude: FloatLike) -> FloatArray:
         """Kinetic temperature (K) at ``altitude`` (m).
 
         Equal to the molecular-scale temperature T_M below 80 km; from 80 to 86 km it
@@ -196,12 +196,12 @@ class US1976Atmosphere(AbstractAtmosphere):
         )
         return t_m * ratio
 
-    def density_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def density_at(self, altitude: FloatLike) -> FloatArray:
         """Density (kg/m^3) at ``altitude`` (m): rho = P M0 / (R* T_M)."""
         t_m, pressure = self._molecular_temperature_and_pressure(altitude)
         return pressure * (_US76_M0 / _US76_R_STAR) / t_m
 
-    def pressure_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def pressure_at(self, altitude: FloatLike) -> FloatArray:
         """Static pressure (Pa) at ``altitude`` (m)."""
         _, pressure = self._molecular_temperature_and_pressure(altitude)
         return pressure
@@ -243,7 +243,7 @@ class MarsAtmosphere(AbstractAtmosphere):
     model: ClassVar[str] = "mars"
 
     @staticmethod
-    def _celsius(altitude: FloatScalarLike) -> FloatScalar:
+    def _celsius(altitude: FloatLike) -> FloatArray:
         h = jnp.asarray(altitude, dtype=float)
         # Both branches are linear, finite for every h: a single where is safe.
         return jnp.where(
@@ -251,19 +251,19 @@ class MarsAtmosphere(AbstractAtmosphere):
         )
 
     @staticmethod
-    def _kilopascal(altitude: FloatScalarLike) -> FloatScalar:
+    def _kilopascal(altitude: FloatLike) -> FloatArray:
         h = jnp.asarray(altitude, dtype=float)
         return 0.699 * jnp.exp(-0.00009 * h)
 
-    def temperature_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def temperature_at(self, altitude: FloatLike) -> FloatArray:
         """Temperature (K) at ``altitude`` (m)."""
         return self._celsius(altitude) + 273.15
 
-    def density_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def density_at(self, altitude: FloatLike) -> FloatArray:
         """Density (kg/m^3) at ``altitude`` (m)."""
         return self._kilopascal(altitude) / (0.1921 * (self._celsius(altitude) + 273.1))
 
-    def pressure_at(self, altitude: FloatScalarLike) -> FloatScalar:
+    def pressure_at(self, altitude: FloatLike) -> FloatArray:
         """Static pressure (Pa) at ``altitude`` (m)."""
         return 1000.0 * self._kilopascal(altitude)
 

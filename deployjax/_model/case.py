@@ -14,7 +14,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from .._types import FloatScalar
+from .._types import FloatArray, FloatScalar
 from .atmosphere import AbstractAtmosphere
 from .design import OptimizeSettings
 from .dispersion import AbstractDispersion
@@ -88,9 +88,11 @@ class Simulation(eqx.Module):
             ``solver_failure``.
     """
 
-    time_limit: FloatScalar = eqx.field(converter=as_leaf, default=20.0)
-    rtol: FloatScalar = eqx.field(converter=as_leaf, default=1e-8)
-    atol: FloatScalar = eqx.field(converter=as_leaf, default=1e-8)
+    # Scalars in a case; a batch of settings (an array each, every value checked)
+    # is allowed too.
+    time_limit: FloatArray = eqx.field(converter=as_leaf, default=20.0)
+    rtol: FloatArray = eqx.field(converter=as_leaf, default=1e-8)
+    atol: FloatArray = eqx.field(converter=as_leaf, default=1e-8)
     max_steps: int = eqx.field(static=True, default=1024)
 
     def __check_init__(self):

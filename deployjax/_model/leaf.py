@@ -2,11 +2,12 @@
 
 import jax.numpy as jnp
 
-from .._types import FloatScalar, FloatScalarLike
+from .._types import FloatArray, FloatLike, FloatScalar, FloatScalarLike
 
 
-def as_leaf(value: FloatScalarLike) -> FloatScalar:
-    """A number as a floating JAX array (float64 when x64 is enabled).
+def as_leaf(value: FloatLike) -> FloatArray:
+    """A number (or an array of them: a batch) as a floating JAX array (float64 when
+    x64 is enabled).
 
     Every numeric parameter of a case is stored this way, never as a Python float,
     so that a jitted function traces it as an input: changing its value reuses the

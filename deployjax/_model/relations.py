@@ -14,11 +14,11 @@ SI throughout: newtons, kilograms, metres, seconds, pascals.
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._types import Array, BoolScalar, FloatScalar, FloatScalarLike
+from .._types import Array, BoolArray, FloatArray, FloatLike
 from .constants import STANDARD_GRAVITY
 
 # The public functions do their arithmetic on arrays (`_arrays`) or in unannotated
-# helpers: arithmetic on FloatScalarLike (a union of Python numbers and every
+# helpers: arithmetic on FloatLike (a union of Python numbers and every
 # array-like) would be typed as that of any ArrayLike, complex numbers included,
 # which mypy is very slow to check.
 
@@ -33,7 +33,7 @@ __all__ = [
 ]
 
 
-def _arrays(*values: FloatScalarLike) -> tuple[Array, ...]:
+def _arrays(*values: FloatLike) -> tuple[Array, ...]:
     """The arguments as JAX arrays (no copy for arrays, tracers stay tracers)."""
     return tuple(jnp.asarray(value) for value in values)
 
@@ -50,10 +50,10 @@ def _safe_sqrt(value, ok):
 
 
 def mortar_reaction_load(
-    pack_mass: FloatScalarLike,
-    ejection_velocity: FloatScalarLike,
-    stroke: FloatScalarLike,
-) -> FloatScalar:
+    pack_mass: FloatLike,
+    ejection_velocity: FloatLike,
+    stroke: FloatLike,
+) -> FloatArray:
     """F_R = (1/L) [(1/2) (m_p)_G (Delta v)_G^2], eq. (9) (N).
 
     The theoretical minimum peak reaction load of a mortar on the vehicle: the pack's
@@ -98,16 +98,16 @@ def _ground_bracket(
 
 
 def flight_ejection_feasible(
-    ground_pack_weight: FloatScalarLike,
-    flight_pack_weight: FloatScalarLike,
-    vehicle_weight: FloatScalarLike,
-    ground_velocity: FloatScalarLike,
-    ground_pressure: FloatScalarLike,
-    flight_pressure: FloatScalarLike,
-    bore_area: FloatScalarLike,
-    stroke: FloatScalarLike,
-    gravity: FloatScalarLike = STANDARD_GRAVITY,
-) -> BoolScalar:
+    ground_pack_weight: FloatLike,
+    flight_pack_weight: FloatLike,
+    vehicle_weight: FloatLike,
+    ground_velocity: FloatLike,
+    ground_pressure: FloatLike,
+    flight_pressure: FloatLike,
+    bore_area: FloatLike,
+    stroke: FloatLike,
+    gravity: FloatLike = STANDARD_GRAVITY,
+) -> BoolArray:
     """Whether the mortar ejects the pack in flight at all, for eq. (10).
 
     True when the braces of eq. (10),
@@ -120,6 +120,7 @@ def flight_ejection_feasible(
     and vehicle weights do not matter, they are taken for a uniform signature).
     """
     del flight_pack_weight, vehicle_weight
+    ground_pack_weight, ground_velocity = _arrays(ground_pack_weight, ground_velocity)
     bracket = _ground_bracket(
         ground_pack_weight,
         ground_velocity,
@@ -133,16 +134,16 @@ def flight_ejection_feasible(
 
 
 def flight_ejection_velocity(
-    ground_pack_weight: FloatScalarLike,
-    flight_pack_weight: FloatScalarLike,
-    vehicle_weight: FloatScalarLike,
-    ground_velocity: FloatScalarLike,
-    ground_pressure: FloatScalarLike,
-    flight_pressure: FloatScalarLike,
-    bore_area: FloatScalarLike,
-    stroke: FloatScalarLike,
-    gravity: FloatScalarLike = STANDARD_GRAVITY,
-) -> FloatScalar:
+    ground_pack_weight: FloatLike,
+    flight_pack_weight: FloatLike,
+    vehicle_weight: FloatLike,
+    ground_velocity: FloatLike,
+    ground_pressure: FloatLike,
+    flight_pressure: FloatLike,
+    bore_area: FloatLike,
+    stroke: FloatLike,
+    gravity: FloatLike = STANDARD_GRAVITY,
+) -> FloatArray:
     """(Delta v)_F, the ejection velocity in flight predicted from a ground test,
     eq. (10) (= eq. D6) (m/s):
 
@@ -212,28 +213,28 @@ class EjectionBalance(eqx.Module):
             velocities are the initial velocity (v_v)_o.
     """
 
-    pack_velocity: FloatScalar
-    vehicle_velocity: FloatScalar
-    energy: FloatScalar
-    feasible: BoolScalar
+    pack_velocity: FloatArray
+    vehicle_velocity: FloatArray
+    energy: FloatArray
+    feasible: BoolArray
 
     @property
-    def relative_velocity(self) -> FloatScalar:
+    def relative_velocity(self) -> FloatArray:
         """v_v - v_p (m/s): the flight ejection velocity (Delta v)_F of eq. (10)."""
         return self.vehicle_velocity - self.pack_velocity
 
 
 def flight_ejection_balance(
-    ground_pack_weight: FloatScalarLike,
-    flight_pack_weight: FloatScalarLike,
-    vehicle_weight: FloatScalarLike,
-    ground_velocity: FloatScalarLike,
-    ground_pressure: FloatScalarLike,
-    flight_pressure: FloatScalarLike,
-    bore_area: FloatScalarLike,
-    stroke: FloatScalarLike,
-    initial_velocity: FloatScalarLike,
-    gravity: FloatScalarLike = STANDARD_GRAVITY,
+    ground_pack_weight: FloatLike,
+    flight_pack_weight: FloatLike,
+    vehicle_weight: FloatLike,
+    ground_velocity: FloatLike,
+    ground_pressure: FloatLike,
+    flight_pressure: FloatLike,
+    bore_area: FloatLike,
+    stroke: FloatLike,
+    initial_velocity: FloatLike,
+    gravity: FloatLike = STANDARD_GRAVITY,
 ) -> EjectionBalance:
     """The pack and vehicle velocities after ejection, from eqs. (D2)-(D5) directly.
 
@@ -303,6 +304,7 @@ def _ejection_balance(
     gravity,
 ):
     """`flight_ejection_balance`'s arithmetic (unannotated arguments: see `_arrays`)."""
+    ground_pack_weight, ground_velocity = _arrays(ground_pack_weight, ground_velocity)
     ground_pack_mass = ground_pack_weight / gravity
     pack_mass = flight_pack_weight / gravity
     vehicle_mass = vehicle_weight / gravity
@@ -326,9 +328,7 @@ def _ejection_balance(
 # --------------------------------------------------------------------------------------
 
 
-def drogue_weight(
-    drag_area: FloatScalarLike, dynamic_pressure: FloatScalarLike
-) -> FloatScalar:
+def drogue_weight(drag_area: FloatLike, dynamic_pressure: FloatLike) -> FloatArray:
     """W_d = 0.12 (C_D A)_d + 0.28e-3 q_inf (C_D A)_d^(3/2), eq. (11) (N).
 
     The empirical weight of a drogue parachute (the report's ref. 5): the first term
@@ -343,10 +343,10 @@ def drogue_weight(
 
 
 def rocket_weight(
-    total_impulse: FloatScalarLike,
-    specific_impulse: FloatScalarLike,
-    mass_fraction: FloatScalarLike,
-) -> FloatScalar:
+    total_impulse: FloatLike,
+    specific_impulse: FloatLike,
+    mass_fraction: FloatLike,
+) -> FloatArray:
     """W_r = I_T / (zeta I_S), eq. (12) (N).
 
     The initial weight of an extractor rocket (an Earth weight: I_S in seconds is

@@ -17,7 +17,13 @@ Everything is differentiable with respect to the case (``jax.grad`` of
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._types import BoolScalar, FloatScalar, FloatScalarLike
+from .._types import (
+    BoolArray,
+    BoolScalar,
+    FloatArray,
+    FloatLike,
+    FloatScalar,
+)
 from .constants import STANDARD_GRAVITY
 from .leaf import as_leaf
 
@@ -101,8 +107,8 @@ class MortarWeightModel(eqx.Module):
 
 
 def mortar_weight(
-    pack_weight: FloatScalarLike, model: MortarWeightModel | None = None
-) -> FloatScalar:
+    pack_weight: FloatLike, model: MortarWeightModel | None = None
+) -> FloatArray:
     """W_m = intercept + slope W_p (N), the empirical mortar weight model.
 
     Calibrated on the report's table of mortar weights (section "Forced ejection
@@ -121,8 +127,8 @@ def mortar_weight(
 
 
 def mortar_weight_extrapolating(
-    pack_weight: FloatScalarLike, ejection_velocity: FloatScalarLike
-) -> BoolScalar:
+    pack_weight: FloatLike, ejection_velocity: FloatLike
+) -> BoolArray:
     """Whether [`mortar_weight`][deployjax.mortar_weight] is used outside its calibrated
     range.
 
@@ -136,12 +142,9 @@ def mortar_weight_extrapolating(
     """
     low_w, high_w = CALIBRATED_PACK_WEIGHT
     low_v, high_v = CALIBRATED_EJECTION_VELOCITY
-    # (mypy types these comparisons as those of any ArrayLike: see ._relations.)
+    weight, velocity = jnp.asarray(pack_weight), jnp.asarray(ejection_velocity)
     return (
-        (pack_weight < low_w)  # type: ignore[operator, return-value]
-        | (pack_weight > high_w)  # type: ignore[operator]
-        | (ejection_velocity < low_v)  # type: ignore[operator]
-        | (ejection_velocity > high_v)  # type: ignore[operator]
+        (weight < low_w) | (weight > high_w) | (velocity < low_v) | (velocity > high_v)
     )
 
 
