@@ -17,6 +17,7 @@ from ._engine.tangent import ELASTIC_OUTPUTS as ELASTIC_OUTPUTS
 from ._engine.tangent import ResultTangent as ResultTangent
 from ._engine.tangent import _result_tangent as result_tangent
 from ._model.atmosphere import ATMOSPHERES as ATMOSPHERES
+from ._model.case import require_case as require_case
 from ._model.dynamics import segment_at as segment_at
 from ._model.dynamics import tension_and_rate as tension_and_rate
 from ._model.dynamics import tension_curvature as tension_curvature

@@ -25,6 +25,7 @@ from deployjax import (
     physical_range,
 )
 
+from ._arguments import check_integer, check_positive, require_case
 from ._bracket import illinois
 from ._evaluator import Evaluator
 from ._variables import SYSTEM_VARIABLES, design_variables
@@ -207,7 +208,8 @@ def minimum_design(
             path, else the system's built-in bounds
             ([`DESIGN_VARIABLES`][optimize.DESIGN_VARIABLES]), else a decade either side
             of the case's value (``bounds_source`` says which).
-        grid: geometric grid points that bracket the answer before root finding.
+        grid: geometric grid points that bracket the answer before root finding
+            (refined up to `MAX_GRID` points while none meets every constraint).
         xtol: relative tolerance on the value.
         sensitivities: also compute d value / d parameter (one forward-mode
             Jacobian of the margins).
@@ -225,6 +227,9 @@ def minimum_design(
     bracket's infeasible end (the margin's continuous side, see
     [`optimize.constraint_margins`][optimize.constraint_margins]).
     """
+    require_case(case)
+    grid = check_integer("grid", grid, 4, 10000)  # the command line's --grid
+    xtol = check_positive("xtol", xtol)
     if system is not None:
         case = case.with_system(system)
     system = case.deployment.system
@@ -234,8 +239,7 @@ def minimum_design(
     evaluate = _Margins(case, variable)
     constraints = evaluate.evaluator.constraints
 
-    points = list(np.geomspace(low, high, grid))
-    met = np.array([[evaluate(v)[c] >= 0 for c in constraints] for v in points])
+    points, met = _scan(evaluate, constraints, np.geomspace(low, high, grid))
     chosen = _largest_met(met, constraints)
     if chosen is None:
         return MinimumDesign(
@@ -274,6 +278,33 @@ def minimum_design(
         evaluations=len(evaluate.cache),
         bounds_source=bounds_source,
     )
+
+
+#: The finest grid `minimum_design` refines to when no point of the given grid meets
+#: every constraint (a coarse grid costs evaluations, never the answer).
+MAX_GRID = 24 * 2**4
+
+
+def _scan(
+    evaluate: _Margins, constraints: tuple[str, ...], grid: np.ndarray
+) -> tuple[list[float], np.ndarray]:
+    """The grid points and which constraints each meets (point by constraint). While
+    no point meets them all, the grid is refined (a geometric midpoint in every
+    interval) up to `MAX_GRID` points, so that a grid too coarse to land in a narrow
+    feasible interval gives the same answer as a fine one."""
+    points = [float(v) for v in grid]
+    met = [[evaluate(v)[c] >= 0 for c in constraints] for v in points]
+    while not any(all(row) for row in met) and 2 * len(points) - 1 <= MAX_GRID:
+        refined, rows = [], []
+        for i, value in enumerate(points):
+            if i:
+                middle = float(np.sqrt(points[i - 1] * value))
+                refined.append(middle)
+                rows.append([evaluate(middle)[c] >= 0 for c in constraints])
+            refined.append(value)
+            rows.append(met[i])
+        points, met = refined, rows
+    return points, np.array(met)
 
 
 def _largest_met(

@@ -4,7 +4,7 @@ A case file has one table per module of the case, its keys the module's field na
 (see ``cases/default.toml``, the built-in default). The rules are the declarative
 tables of `deployjax._casefile.schema`; `deployjax._casefile.validate` checks each table against them (every problem a
 `CaseError` naming the offending key by its path) and this module builds the case
-from the checked values. `_casewriter` writes a case back out.
+from the checked values. `deployjax._casefile.write` writes a case back out.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from .schema import (
     TOP_LEVEL_KEYS,
     string,
 )
+from .source import InputFileError, read_input_text
 from .validate import (
     check_atmosphere,
     check_dispersions,
@@ -185,22 +186,23 @@ def loads_case(
 def load_case(path: str | os.PathLike, *, system: str | None = None) -> Case:
     """A case from a case file. See [`case_from_dict`][deployjax.case_from_dict].
 
+    ``path`` is a regular file of at most 16 MiB, or ``"-"``: the case file read from
+    standard input (`deployjax._casefile.source`).
+
     Raises:
         CaseError: the file cannot be read, is not valid TOML, or is not a valid case;
             the message starts with the file name.
     """
     source = os.fspath(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise CaseError("", "no such case file", source) from None
-    except IsADirectoryError:
-        raise CaseError("", "is a directory, not a case file", source) from None
-    except UnicodeDecodeError as error:
-        raise CaseError("", f"not a UTF-8 text file ({error})", source) from None
-    except OSError as error:
-        raise CaseError("", f"cannot read the case file: {error}", source) from None
-    return loads_case(text, system=system, source=source)
+        text = read_input_text(path, what="case file")
+    except InputFileError as error:
+        raise CaseError(
+            "", str(error), "<stdin>" if source == "-" else source
+        ) from None
+    return loads_case(
+        text, system=system, source="<stdin>" if source == "-" else source
+    )
 
 
 #: The built-in default case file (a `importlib.resources.abc.Traversable`).

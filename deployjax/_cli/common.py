@@ -156,6 +156,45 @@ def _write_in_place(path: Path, write, directory: bool) -> None:
             temporary.unlink(missing_ok=True)
 
 
+#: Why a number of a JSON output is null (``"non_finite"``'s reason).
+NON_FINITE_REASON = (
+    "not a finite number (printed as null): the model overflowed, or the quantity "
+    "is undefined for this run; a value of the case far outside its physical range "
+    "is the usual cause"
+)
+
+
+def _finite(value, path: str, found: list[str]):
+    if isinstance(value, dict):
+        return {
+            k: _finite(v, f"{path}.{k}" if path else str(k), found)
+            for k, v in value.items()
+        }
+    if isinstance(value, list | tuple):
+        return [_finite(v, f"{path}[{i}]", found) for i, v in enumerate(value)]
+    if isinstance(value, float) and not math.isfinite(value):
+        found.append(path)
+        return None
+    return value
+
+
+def json_text(document, *, indent: int | None = None) -> str:
+    """``document`` as strict JSON (RFC 8259 has no NaN or infinity): every
+    non-finite number is null, and a dict document lists where under
+    ``"non_finite": {"keys": [...], "reason": ...}``; a warning naming them goes to
+    stderr."""
+    import json
+
+    found: list[str] = []
+    clean = _finite(document, "", found)
+    if found and isinstance(clean, dict):
+        clean["non_finite"] = {"keys": found, "reason": NON_FINITE_REASON}
+    if found:
+        shown = ", ".join(found[:8]) + (", ..." if len(found) > 8 else "")
+        print(f"deployjax: warning: {shown}: {NON_FINITE_REASON}", file=sys.stderr)
+    return json.dumps(clean, allow_nan=False, indent=indent)
+
+
 #: Exit status of flight-velocity when the mortar cannot eject the pack in flight.
 _EXIT_INFEASIBLE = 1
 

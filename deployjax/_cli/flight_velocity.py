@@ -1,10 +1,9 @@
 """``deployjax flight-velocity``: a mortar's ejection velocity in flight from its ground test, eq. (10) and appendix D."""
 
-import json
 import math
 import sys
 
-from .common import _EXIT_INFEASIBLE, _BadInput, _option_number
+from .common import _EXIT_INFEASIBLE, _BadInput, _option_number, json_text
 
 #: flight-velocity's options: (option, attribute, what it is, unit, zero allowed).
 _FLIGHT_VELOCITY_OPTIONS = (
@@ -84,7 +83,7 @@ def _cmd_flight_velocity(args) -> int:
         )
         return _EXIT_INFEASIBLE
     if args.json:
-        print(json.dumps({"flight_ejection_velocity": velocity}, allow_nan=False))
+        print(json_text({"flight_ejection_velocity": velocity}))
     else:
         print(f"flight ejection velocity: {velocity:.6g} m/s (eq. 10)")
     return 0

@@ -1,6 +1,5 @@
 """``deployjax ground-test`` and ``deployjax fit``: the vertical ground test of appendix C and the fit of the unfurling resistance to its record."""
 
-import json
 import math
 
 from .common import (
@@ -9,6 +8,7 @@ from .common import (
     _load_ground_test,
     _write_and_say,
     _write_outputs,
+    json_text,
 )
 
 #: Highest --sample-rate of ground-test (Hz): a 20 s record is then 2 million
@@ -62,7 +62,7 @@ def _cmd_ground_test(args) -> int:
 
     writers.append(("--plot", args.plot, plot))
     if args.json:
-        print(json.dumps(result.to_json(), allow_nan=False), flush=True)
+        print(json_text(result.to_json()), flush=True)
         return _write_outputs(args.command, writers)
     print(result.text(case, ground_test=True))
     return _write_and_say(args.command, writers)
@@ -77,13 +77,13 @@ def _cmd_fit(args) -> int:
     case = _load_ground_test(args)
     from .._casefile.measurements import MeasurementError, read_measurements
 
-    try:
-        data = read_measurements(args.measurements)
-    except MeasurementError as error:
-        raise _BadInput(str(error)) from None
     from .._studies.fit import fit_resistance
 
-    fit = fit_resistance(case, data["t"], data["x"], data.get("rate"))
+    try:
+        data = read_measurements(args.measurements)
+        fit = fit_resistance(case, data["t"], data["x"], data.get("rate"))
+    except MeasurementError as error:  # the file, or its points against the case
+        raise _BadInput(str(error).replace("measurements: ", f"{args.measurements}: ", 1) if str(error).startswith("measurements: ") else str(error)) from None
 
     def plot(path):
         from .._plot.deployment import plot_fit
@@ -92,7 +92,7 @@ def _cmd_fit(args) -> int:
 
     writers = [("--plot", args.plot, plot)]
     if args.json:
-        print(json.dumps(fit.to_json(), allow_nan=False), flush=True)
+        print(json_text(fit.to_json()), flush=True)
         return _write_outputs(args.command, writers)
     print(fit.text(case.name, args.measurements))
     return _write_and_say(args.command, writers)

@@ -14,6 +14,7 @@ from .common import (
     _load,
     _write_outputs,
     integer_option,
+    json_text,
 )
 from .flight_velocity import _add_flight_velocity
 from .ground_test import _add_fit, _add_ground_test
@@ -60,7 +61,8 @@ class PluginContext:
     ``check_outputs(files, inputs=..., plots=..., directories=...)`` checks output
     options before the work (a problem exits 2) and ``write_outputs(command,
     writers)`` writes them after the result is printed (a failure is one line and
-    exit 1)."""
+    exit 1); ``json_text(document, indent=None)`` is a result as strict JSON
+    (non-finite numbers null, listed under ``"non_finite"`` with the reason)."""
 
     def __init__(self, add_case_arguments):
         self.add_case_arguments = add_case_arguments
@@ -70,6 +72,7 @@ class PluginContext:
         self.max_seed = MAX_SEED
         self.check_outputs = _check_outputs
         self.write_outputs = _write_outputs
+        self.json_text = json_text
 
 
 def _add_plugin_commands(commands, add_case_arguments) -> None:
@@ -135,6 +138,38 @@ def _deliver_swallowed_interrupts(previous):
     return hook
 
 
+#: The environment variables that choose JAX's devices: named when JAX cannot start.
+JAX_ENVIRONMENT = (
+    "JAX_PLATFORMS",
+    "JAX_PLATFORM_NAME",
+    "CUDA_VISIBLE_DEVICES",
+    "JAX_ENABLE_X64",
+)
+
+
+def _start_jax() -> None:
+    """Start JAX's backend (its devices) before any work, so that a machine or an
+    environment JAX cannot run on is one line naming the variables, not a traceback
+    from inside the first computation. (A malformed ``XLA_FLAGS`` ends the process
+    from XLA's C++ before Python can answer; nothing here can catch it.)"""
+    import jax
+
+    try:
+        jax.devices()
+    except Exception as error:  # RuntimeError, or a bare AssertionError (no CUDA)
+        set_ = [
+            f"{name}={os.environ[name]!r}"
+            for name in JAX_ENVIRONMENT
+            if name in os.environ
+        ]
+        where = ", ".join(set_) if set_ else "no JAX_* variable is set"
+        detail = " ".join(str(error).split())[:300] or type(error).__name__
+        raise _BadInput(
+            f"environment: JAX could not start its devices ({where}): {detail}; "
+            "unset the variable or choose a platform this machine has (cpu)"
+        ) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``deployjax`` console script."""
     command = "deployjax"
@@ -151,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
             initialize_distributed()  # a DEPLOYJAX_* job: before any JAX work
         except ValueError as error:
             raise _BadInput(f"environment: {error}") from None
+        _start_jax()
         from .._runtime.cache import enable_cache
 
         enable_cache()

@@ -1,6 +1,5 @@
 """``deployjax montecarlo``: a Monte-Carlo run of the case's dispersions."""
 
-import json
 import os
 
 from .common import (
@@ -12,6 +11,7 @@ from .common import (
     _write_and_say,
     _write_outputs,
     integer_option,
+    json_text,
 )
 
 
@@ -76,7 +76,7 @@ def _cmd_montecarlo(args) -> int:
     ]
     out = result.to_json()
     if args.json:
-        print(json.dumps(out, allow_nan=False), flush=True)
+        print(json_text(out), flush=True)
         return _write_outputs(args.command, writers)
     print(result.text(case.name))
     return _write_and_say(args.command, writers)

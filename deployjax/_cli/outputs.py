@@ -5,12 +5,16 @@ checked up front, so that a run of minutes never ends in a write that could not
 succeed: the place must exist and be writable, a file must not be a directory (and
 a directory not a file), a plot's suffix must be a format matplotlib writes, and no
 output may be one of the command's inputs (the case file, a measurement file) or
-another of its outputs, also when named through another path or a link.
+another of its outputs, also when named through another path or a link. Nothing is
+written into deployjax's own folder (the built-in case files a command reads when no
+CASE is given are there), and no output is the file that the command's standard
+output or error was redirected to (the printed result would be replaced).
 """
 
 from __future__ import annotations
 
 import os
+import stat
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -36,6 +40,37 @@ def _identity(path: Path) -> tuple:
         return ("file", status.st_dev, status.st_ino)
     except OSError:
         return ("name", str(path.resolve()))
+
+
+#: deployjax's own folder (its modules and built-in case files): never an output.
+PACKAGE_DIRECTORY = Path(__file__).resolve().parents[1]
+
+
+def _check_not_read_or_printed(option: str, name: str, path: Path) -> None:
+    """Refuse an output in deployjax's folder or onto a redirected stdout/stderr."""
+    resolved = Path(os.path.realpath(path))
+    if resolved == PACKAGE_DIRECTORY or PACKAGE_DIRECTORY in resolved.parents:
+        raise OutputError(
+            f"{option}: {name!r} is inside the deployjax package "
+            f"({str(PACKAGE_DIRECTORY)!r}, its built-in case files); choose another "
+            "file"
+        )
+    identity = _identity(path)
+    for stream, descriptor in (("output", 1), ("error", 2)):
+        try:
+            status = os.fstat(descriptor)
+        except OSError:
+            continue
+        if stat.S_ISREG(status.st_mode) and identity == (
+            "file",
+            status.st_dev,
+            status.st_ino,
+        ):
+            raise OutputError(
+                f"{option}: {name!r} is the file this command's standard {stream} is "
+                "redirected to; writing it would replace what is printed there. "
+                "Choose another file"
+            )
 
 
 def _check_place(option: str, path: Path, directory: bool) -> None:
@@ -96,6 +131,7 @@ def check_outputs(
         if identity in written:
             raise OutputError(f"{option}: {name!r} is also {written[identity]}'s file")
         written[identity] = option
+        _check_not_read_or_printed(option, name, path)
         _check_place(option, path, option in directories)
         if option in plots:
             suffix = path.suffix.lower().lstrip(".")

@@ -1,8 +1,6 @@
 """``deployjax sensitivities``: derivatives of the results with respect to every parameter."""
 
-import json
-
-from .common import _EXIT_NO_RESULT, _add_case_arguments, _load
+from .common import _EXIT_NO_RESULT, _add_case_arguments, _load, json_text
 
 
 def _cmd_sensitivities(args) -> int:
@@ -11,7 +9,7 @@ def _cmd_sensitivities(args) -> int:
 
     report = sensitivity_report(case)
     if args.json:
-        print(json.dumps(report.to_json(), allow_nan=False))
+        print(json_text(report.to_json()))
     else:
         print(report.text())
     return _EXIT_NO_RESULT if report.reason else 0

@@ -1,13 +1,12 @@
 """``deployjax simulate``: one deployment, its results as text or JSON, the Figure 7 plot."""
 
-import json
-
 from .common import (
     _add_case_arguments,
     _check_outputs,
     _load,
     _write_and_say,
     _write_outputs,
+    json_text,
 )
 
 
@@ -25,7 +24,7 @@ def _cmd_simulate(args) -> int:
 
     writers = [("--plot", args.plot, plot)]
     if args.json:
-        print(json.dumps(result.to_json(), allow_nan=False), flush=True)
+        print(json_text(result.to_json()), flush=True)
         return _write_outputs(args.command, writers)
     print(result.text(case))
     return _write_and_say(args.command, writers)

@@ -19,8 +19,9 @@ from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .._model.case import Case
+from .._model.case import Case, require_case
 from .._model.dynamics import (
     AbstractDynamics,
     FlightDynamics,
@@ -158,6 +159,7 @@ def simulate_case(
     Differentiable with respect to every array leaf of ``case``, vmappable over stacked
     cases.
     """
+    require_case(case)
     if adjoint is None:
         adjoint = _adjoints()["REVERSE_MODE"]
     if sample_times is not None:
@@ -243,7 +245,11 @@ def canonical_case(case: Case) -> Case:
     Normalising first keeps one compiled function per case structure. With elastic
     lines and a canopy section, a release load left out is its default, 0, as a
     leaf: a case with the key and one without share their programs.
+
+    Raises:
+        TypeError: ``case`` is not a [`Case`][deployjax.Case].
     """
+    require_case(case)
     parachute = case.parachute
     sections = tuple(dataclasses.replace(s, name="") for s in parachute.sections)
     bag = case.bag
@@ -289,7 +295,7 @@ def simulate(
     )
     if sample_times is None:
         return run(sample_times=None)
-    sample_times = jnp.asarray(sample_times, dtype=float)
+    sample_times = _checked_sample_times(sample_times)
     count = sample_times.shape[0]
     if count == 0:
         return run(sample_times=sample_times)
@@ -299,6 +305,29 @@ def simulate(
     assert result.samples is not None
     samples = jax.tree.map(lambda leaf: leaf[:count], result.samples)
     return dataclasses.replace(result, samples=samples)
+
+
+def _checked_sample_times(sample_times) -> jax.Array:
+    """``sample_times`` as a float array: one dimension, finite, non-decreasing (a
+    traced array is taken as it is), else a `ValueError` naming it."""
+    try:
+        times = jnp.asarray(sample_times, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"sample_times: expected an array of times (s), got "
+            f"{type(sample_times).__name__}"
+        ) from None
+    if times.ndim != 1:
+        raise ValueError(
+            f"sample_times: expected one dimension, got shape {times.shape}"
+        )
+    if not isinstance(times, jax.core.Tracer):
+        values = np.asarray(times)
+        if not np.all(np.isfinite(values)):
+            raise ValueError("sample_times: every time must be finite")
+        if np.any(np.diff(values) < 0):
+            raise ValueError("sample_times: must be non-decreasing")
+    return times
 
 
 def prepare_simulation(case: Case, *, save_series: bool = True) -> bool:

@@ -45,13 +45,44 @@ STATUS_NAMES: tuple[str, ...] = tuple(
 
 
 def status_name(status) -> str:
-    """The name (``"full_stretch"``, ``"stall"``, ...) of a scalar status value."""
-    return STATUS_NAMES[int(status_code(status))]
+    """The name (``"full_stretch"``, ``"stall"``, ...) of a scalar status value (a
+    `Status`, or its integer code).
+
+    Raises:
+        TypeError: ``status`` is neither; ValueError: a code that is no status, or a
+            batch (use `status_names`).
+    """
+    code = _code(status)
+    if code.shape != ():
+        raise ValueError(
+            f"status: expected one status, got shape {code.shape} (status_names "
+            "names a batch)"
+        )
+    return STATUS_NAMES[int(code)]
+
+
+def _code(status):
+    """The integer code(s) of a `Status` or of integer codes, checked."""
+    import numpy as np
+
+    if isinstance(status, Status):
+        return np.asarray(status_code(status))
+    code = np.asarray(status)
+    if code.dtype == bool or not np.issubdtype(code.dtype, np.integer):
+        raise TypeError(
+            f"status: expected a deployjax.Status or its integer code, got "
+            f"{type(status).__name__}"
+        )
+    if np.any((code < 0) | (code >= len(STATUS_NAMES))):
+        raise ValueError(
+            f"status: {code.tolist()!r} is not a status code (0 to "
+            f"{len(STATUS_NAMES) - 1}: {', '.join(STATUS_NAMES)})"
+        )
+    return code
 
 
 def status_names(status) -> list[str]:
     """The names of a batch of status values (e.g. from a vmapped simulation), in
     batch order (flattened)."""
-    import numpy as np
 
-    return [STATUS_NAMES[int(i)] for i in np.asarray(status_code(status)).reshape(-1)]
+    return [STATUS_NAMES[int(i)] for i in _code(status).reshape(-1)]

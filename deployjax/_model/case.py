@@ -118,6 +118,16 @@ class Simulation(eqx.Module):
                 )
 
 
+def require_case(value: object, name: str = "case") -> None:
+    """A public function's check of its case argument: a `TypeError` naming
+    ``name`` unless ``value`` is a [`Case`][deployjax.Case]."""
+    if not isinstance(value, Case):
+        raise TypeError(
+            f"{name}: expected a deployjax.Case (deployjax.default_case(), "
+            f"deployjax.load_case(path)), got {type(value).__name__}"
+        )
+
+
 class Case(eqx.Module):
     """A vehicle, a packed parachute, an extraction system and a flight condition.
 

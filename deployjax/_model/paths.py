@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._casefile.errors import CaseError
-from .case import Case
+from .case import Case, require_case
 from .leaf import as_leaf
 from .systems import SYSTEMS
 
@@ -179,16 +179,24 @@ def set_parameters(case: Case, values: Mapping[str, Any]) -> Case:
     inside ``jit``, ``grad`` and ``vmap``). The pytree structure is unchanged, so a
     function jitted for ``case`` runs on the result without recompiling.
 
+    A concrete value (not a tracer) is checked as the case file checks it: finite
+    and in the parameter's physical range (elementwise for an array of values).
+    A traced value cannot be checked; the simulation's status reports what it
+    leads to.
+
     Raises:
         ParameterPathError: a path names no numeric parameter.
+        CaseError: a value that is not finite or outside the parameter's range,
+            naming its path.
     """
     if not values:
         return case
     known = parameter_paths(case, system="all")
     tokens = []
-    for path in values:
+    for path, value in values.items():
         if path not in known:
             raise _error(case, path)
+        _check_concrete(case, path, value)
         path_tokens = _tokens(path)
         assert path_tokens is not None  # a known path is well-formed
         tokens.append(path_tokens)
@@ -197,6 +205,26 @@ def set_parameters(case: Case, values: Mapping[str, Any]) -> Case:
         case,
         tuple(as_leaf(v) for v in values.values()),
     )
+
+
+def _check_concrete(case: Case, path: str, value: Any) -> None:
+    """A concrete value for ``path`` checked against the case file's rule for it."""
+    if isinstance(value, jax.core.Tracer):
+        return
+    from .._casefile.validate import physical_range  # the case file's one rule
+
+    try:
+        numbers = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise CaseError(path, f"expected a number, got {reprlib.repr(value)}") from None
+    if isinstance(value, bool | np.bool_) or np.asarray(value).dtype == bool:
+        raise CaseError(path, f"expected a number, got {reprlib.repr(value)}")
+    allowed = physical_range(path, type(case.atmosphere).model)
+    for number in numbers:
+        if not np.isfinite(number):
+            raise CaseError(path, f"must be finite, got {float(number)!r}")
+        if float(number) not in allowed:
+            raise CaseError(path, f"must be {allowed}, got {float(number)!r}")
 
 
 def set_parameter(case: Case, path: str, value: Any) -> Case:
@@ -221,6 +249,8 @@ def gradient_by_path(
     Returns:
         ``{path: derivative}`` for every path of ``parameter_paths(case, system=...)``.
     """
+    require_case(gradient_case, "gradient_case")
+    require_case(case)
     out: dict[str, float] = {}
     for path in parameter_paths(case, system=system):
         value = gradient_case

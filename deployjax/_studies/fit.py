@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._casefile.measurements import check_record
 from .._engine.simulate import simulate_case
 from .._model.case import Case
 from .._runtime.keys import XLA_DEFAULTS
@@ -232,8 +233,14 @@ def fit_resistance(
     come from the Jacobian at the optimum: ``cov = s^2 (J^T J)^-1`` with ``s^2`` the
     residual variance. With rates, positions and rates are weighted by the inverse of
     their residual RMS from a first, positions-only fit.
+
+    Raises:
+        MeasurementError: a record that breaks the rules of
+            `deployjax._casefile.measurements.check_record` (also those of a file).
     """
     check_ground_test_case(case)
+    total_length = float(case.parachute.total_length)
+    check_record(time, x, rate, total_length=total_length, name="measurements")
     time = np.asarray(time, dtype=float)
     x = np.asarray(x, dtype=float)
     indices: Sequence[int] = covered_sections(case, float(np.max(x)))

@@ -2,8 +2,6 @@
 design options, progress bars and JSON output."""
 
 import contextlib
-import json
-import math
 import sys
 
 from .._problem import MAX_DRAWS, MAX_VERIFICATION_SAMPLES
@@ -105,20 +103,9 @@ def optimizing(args, context):
         progress.close()
 
 
-def finite(value):
-    """JSON-safe: non-finite floats become null."""
-    if isinstance(value, dict):
-        return {k: finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def print_json(value, args, context, writers) -> int:
     """Print ``value`` as JSON on stdout, then write the output files."""
-    print(json.dumps(finite(value), allow_nan=False), flush=True)
+    print(context.json_text(value), flush=True)
     return context.write_outputs(args.command, writers)
 
 

@@ -1,8 +1,6 @@
 """``deployjax minimum``: the smallest value of a design variable that meets every
 constraint."""
 
-import json
-
 _BOUNDS_SOURCES = {
     "system": "the system's built-in bounds",
     "case": "the case's [[optimize.variables]] entry",
@@ -41,7 +39,7 @@ def _cmd_minimum(args, context) -> int:
         option = _MINIMUM_OPTIONS.get(error.path, error.path)
         raise context.BadInput(f"{option}: {error.problem}") from None
     if args.json:
-        print(json.dumps(design.to_json(), allow_nan=False))
+        print(context.json_text(design.to_json()))
     else:
         _print_minimum(case, design)
     return 0

@@ -1,6 +1,5 @@
 """``deployjax trade``: every system optimized, one recommended, and sweeps."""
 
-import json
 import sys
 from pathlib import Path
 
@@ -9,7 +8,6 @@ from ._common import (
     add_robust,
     bar,
     chance,
-    finite,
     load,
     optimizing,
     print_json,
@@ -93,7 +91,9 @@ def _cmd_trade(args, context) -> int:
         (
             "--report",
             args.report,
-            lambda path: _write_report(Path(path), study, sweeps, out),
+            lambda path: _write_report(
+                Path(path), study, sweeps, context.json_text(out, indent=2)
+            ),
         )
     ]
     if args.json:
@@ -106,13 +106,11 @@ def _cmd_trade(args, context) -> int:
     return status
 
 
-def _write_report(directory: Path, study, sweeps, out) -> None:
+def _write_report(directory: Path, study, sweeps, trade_json: str) -> None:
     from .._plot import plot_convergence, plot_designs, plot_sweep, plot_weights
 
     directory.mkdir(parents=True, exist_ok=True)
-    (directory / "trade.json").write_text(
-        json.dumps(finite(out), indent=2, allow_nan=False) + "\n"
-    )
+    (directory / "trade.json").write_text(trade_json + "\n")
     markdown = study.markdown()
     for s in sweeps:
         markdown += f"\n## Sweep: {s.name}\n\n![{s.name}](sweep_{s.name}.png)\n"

@@ -14,6 +14,7 @@ from deployjax import (
     set_parameters,
 )
 
+from .._arguments import check_integer, check_positive, require_case
 from .._objective import weight_breakdown
 from .._problem import (
     AbstractProblem,
@@ -82,6 +83,11 @@ def optimize_design(
     then each iteration is one forward-mode pass per design variable (robust: over
     every draw). docs/performance.md has the figures.
     """
+    require_case(case)
+    # The command line's ranges (--max-iterations).
+    max_iterations = check_integer("max_iterations", max_iterations, 1, 10**6)
+    max_step = check_positive("max_step", max_step)
+    tolerance = check_positive("tolerance", tolerance)
     if system is not None:
         case = case.with_system(system)
     system = case.deployment.system
