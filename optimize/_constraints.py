@@ -84,10 +84,17 @@ def margins_from_result(
     }
     if constraints.max_snatch_load is not None:
         # Short of line stretch nothing is snatched (the load is NaN): the
-        # margin is then the whole limit (such a run fails full_stretch).
+        # margin is then the whole limit (such a run fails full_stretch). A run
+        # that reached full stretch without a finite load (the lines' model
+        # overflowed) cannot be checked: the constraint counts as violated, by the
+        # whole limit, never as met.
         assert result.snatch_load is not None  # max_snatch_load needs [snatch]
-        load = jnp.where(jnp.isfinite(result.snatch_load), result.snatch_load, 0.0)
-        margins[SNATCH_CONSTRAINT] = constraints.max_snatch_load - load
+        finite = jnp.isfinite(result.snatch_load)
+        load = jnp.where(finite, result.snatch_load, 0.0)
+        limit = constraints.max_snatch_load
+        margins[SNATCH_CONSTRAINT] = jnp.where(
+            finite | ~reached, limit - load, -jnp.abs(limit)
+        )
     return margins
 
 

@@ -31,13 +31,15 @@ def run_python(
     env: Mapping[str, str] | None = None,
     cwd: str | os.PathLike | None = None,
     timeout: float = 600,
+    input_text: str | None = None,
 ) -> subprocess.CompletedProcess[str]:
     """``python ARGS...`` with this interpreter, as a process of its own: its exit
     status, stdout and stderr (text). ``env``: variables set (or replaced) in this
-    process's environment for it."""
+    process's environment for it; ``input_text``: its standard input."""
     return subprocess.run(
         [sys.executable, *map(str, args)],
         capture_output=True,
+        input=input_text,
         text=True,
         timeout=timeout,
         cwd=cwd,

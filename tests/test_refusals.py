@@ -1,0 +1,213 @@
+"""Doors that used to break (issue 33), one test per class, through the command line
+and the Python API: outputs onto inputs, inputs that never end, non-finite numbers
+under --json, the environment, a coarse search grid, measurement records, and the
+Python API's arguments."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import tomli_w
+from helpers import ROOT, run_deployjax, without_type_checks
+
+import deployjax as dj
+import optimize
+from deployjax.internal import DEFAULT_CASE_FILE, MeasurementError, read_measurements
+
+BUILTIN_CASES = ROOT / "deployjax" / "cases"
+
+
+# -- outputs onto inputs --------------------------------------------------------------
+
+
+def test_an_output_onto_a_builtin_case_is_refused(run_cli):
+    # No CASE: montecarlo reads the built-in dispersed case, which --samples named.
+    target = BUILTIN_CASES / "dispersed.toml"
+    before = target.read_bytes()
+    status, out, err = run_cli("montecarlo", "-n", "8", "--samples", target)
+    assert status == 2, err
+    assert "--samples" in err and "inside the deployjax package" in err
+    assert out == ""
+    assert target.read_bytes() == before
+
+
+def test_an_output_onto_the_redirected_stdout_is_refused(tmp_path):
+    # `--samples /dev/stdout --json > out.txt` would replace the printed JSON.
+    printed = tmp_path / "out.txt"
+    with open(printed, "w") as stdout:
+        done = subprocess.run(
+            [sys.executable, "-m", "deployjax", "montecarlo", "-n", "8", "--json"]
+            + ["--samples", "/dev/stdout"],
+            stdout=stdout,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=600,
+        )
+    assert done.returncode == 2, done.stderr
+    assert "standard output" in done.stderr and "--samples" in done.stderr
+    assert printed.read_text() == ""  # refused before any work: nothing printed
+
+
+# -- inputs that never end ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/null"])
+def test_a_device_is_no_case_file(run_cli, device):
+    status, out, err = run_cli("simulate", device, "--json")
+    assert status == 2
+    assert "not a regular file" in err and device in err
+    assert out == ""
+
+
+def test_a_case_file_too_large_is_refused(run_cli, tmp_path):
+    huge = tmp_path / "huge.toml"
+    with open(huge, "wb") as handle:
+        handle.truncate(17 * 2**20)  # sparse: 17 MiB of zeros
+    status, _, err = run_cli("simulate", huge)
+    assert status == 2 and "larger than 16 MiB" in err
+
+
+def test_a_case_file_from_stdin():
+    done = run_deployjax(
+        "simulate", "-", "--json", input_text=DEFAULT_CASE_FILE.read_text()
+    )
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["status"] == "full_stretch"
+
+
+def test_a_measurement_device_is_refused():
+    with pytest.raises(MeasurementError, match="not a regular file"):
+        read_measurements("/dev/zero")
+
+
+# -- non-finite numbers under --json ---------------------------------------------------
+
+
+def test_non_finite_results_are_null_with_the_reason(run_cli, tmp_path, default_dict):
+    data = default_dict
+    data["atmosphere"]["density"] = 1e308  # the forces overflow
+    case = tmp_path / "dense.toml"
+    case.write_text(tomli_w.dumps(data))
+    status, out, err = run_cli("simulate", case, "--json")
+    assert status in (0, 1), err
+    document = json.loads(out)  # strict JSON: json.loads refuses NaN only if told to
+    text = out.replace(" ", "")
+    assert "NaN" not in text and "Infinity" not in text
+    listed = document["non_finite"]
+    assert listed["keys"] and "not a finite number" in listed["reason"]
+    for key in listed["keys"]:
+        assert document[key.split(".")[0].split("[")[0]] is None or "." in key
+    assert "not a finite number" in err
+
+
+# -- the environment ------------------------------------------------------------------
+
+
+def test_an_unusable_jax_platform_is_one_line():
+    done = run_deployjax("simulate", "--json", env={"JAX_PLATFORMS": "cuda"})
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert "JAX_PLATFORMS='cuda'" in lines[0] and "Traceback" not in done.stderr
+
+
+# -- a coarse search grid -------------------------------------------------------------
+
+
+def test_a_coarse_grid_costs_evaluations_not_the_answer():
+    case = dj.default_case()
+    fine = optimize.minimum_design(case, system="mortar", sensitivities=False)
+    coarse = optimize.minimum_design(case, system="mortar", grid=4, sensitivities=False)
+    assert fine.binding != "lower_bound" and fine.feasible
+    assert coarse.binding == fine.binding
+    assert coarse.value == pytest.approx(fine.value, rel=1e-7)
+
+
+# -- measurement records --------------------------------------------------------------
+
+
+def _record(tmp_path, rows):
+    path = tmp_path / "record.csv"
+    path.write_text("t,x\n" + "".join(f"{t!r},{x!r}\n" for t, x in rows))
+    return path
+
+
+def test_a_record_before_the_ejection_is_refused(run_cli, tmp_path):
+    rows = [(-1.0, 0.0)] + [(0.01 * i, 0.05 * i) for i in range(1, 30)]
+    path = _record(tmp_path, rows)
+    status, _, err = run_cli("fit", "--measurements", path)
+    assert status == 2, err
+    assert "times start at 0" in err and str(path) in err
+    with pytest.raises(MeasurementError, match="times start at 0"):
+        read_measurements(path)
+
+
+def test_positions_outside_the_deployment_are_refused():
+    case = dj.load_case(BUILTIN_CASES / "ground_test.toml")
+    total = float(case.parachute.total_length)
+    time = np.linspace(0.0, 1.0, 20)
+    x = np.linspace(0.0, 3.0 * total, 20)
+    with pytest.raises(MeasurementError, match="outside the deployment"):
+        dj.fit_resistance(case, time, x)
+    with pytest.raises(MeasurementError, match="times start at 0"):
+        dj.fit_resistance(case, time - 1.0, np.linspace(0.0, 0.5 * total, 20))
+
+
+# -- the Python API's arguments -------------------------------------------------------
+
+
+def test_set_parameter_applies_the_case_files_rules():
+    case = dj.default_case()
+    with pytest.raises(dj.CaseError, match=r"atmosphere\.density: must be"):
+        dj.set_parameter(case, "atmosphere.density", -0.004)
+    with pytest.raises(dj.CaseError, match=r"vehicle\.mass: must be finite"):
+        dj.set_parameter(case, "vehicle.mass", math.nan)
+    with pytest.raises(dj.CaseError, match=r"mortar\.ejection_velocity"):
+        dj.set_parameters(case, {"mortar.ejection_velocity": np.array([40.0, -1.0])})
+    # A value in range is set; a traced one is taken as it is.
+    assert (
+        float(
+            dj.get_parameter(
+                dj.set_parameter(case, "vehicle.mass", 900.0), "vehicle.mass"
+            )
+        )
+        == 900.0
+    )
+
+
+def test_the_python_api_refuses_what_the_command_line_refuses():
+    case = dj.default_case()
+    with without_type_checks():  # the functions' own refusals, not the annotations'
+        with pytest.raises(TypeError, match="case: expected a deployjax.Case"):
+            dj.simulate(None)
+        with pytest.raises(TypeError, match="gradient_case: expected"):
+            dj.gradient_by_path(None, case)
+        with pytest.raises(ValueError, match="status: 99 is not a status code"):
+            dj.status_name(99)
+        with pytest.raises(ValueError, match="sample_times: must be non-decreasing"):
+            dj.simulate(case, sample_times=[0.2, 0.1])
+        with pytest.raises(ValueError, match=r"grid: must be in \[4, 10000\]"):
+            optimize.minimum_design(case, grid=2)
+        with pytest.raises(ValueError, match=r"max_iterations: must be in \[1, "):
+            optimize.optimize_design(case, max_iterations=0)
+        with pytest.raises(TypeError, match="case: expected a deployjax.Case"):
+            optimize.minimum_design({"vehicle": {}})
+    assert dj.status_name(0) == dj.status_name(dj.Status.full_stretch)
+
+
+# -- a constraint that cannot be evaluated ---------------------------------------------
+
+
+def test_a_constraint_that_cannot_be_evaluated_is_violated(default_dict):
+    data = default_dict
+    data["snatch"]["elastic_length"] = 1e-308  # the lines' stiffness overflows
+    data["constraints"]["max_snatch_load"] = 1.0e4
+    case = dj.case_from_dict(data)
+    result = dj.simulate(case)
+    assert dj.status_name(result.status) == "full_stretch"
+    assert not math.isfinite(float(result.snatch_load))
+    margins = optimize.constraint_margins(case)
+    assert float(margins["snatch_load"]) == -1.0e4  # violated, never met
