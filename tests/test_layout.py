@@ -102,8 +102,7 @@ def test_the_internals_page_names_every_module():
         missing += [
             str(path.relative_to(ROOT))
             for path in sorted((ROOT / package).rglob("*.py"))
-            if path.name not in ("__init__.py", "__main__.py")
-            and path.name not in page
+            if path.name not in ("__init__.py", "__main__.py") and path.name not in page
         ]
         missing += [
             f"{package}/{path.name}/"

@@ -173,7 +173,9 @@ class DeploymentResult(eqx.Module):
     def snatch_event_name(self) -> str | None:
         """``"line_stretch"`` or ``"full_stretch"``: where the snatch load occurs;
         None without ``[snatch]`` or short of line stretch."""
-        if self.snatch_event is None or not math.isfinite(float(self.snatch_load)):
+        if self.snatch_event is None or self.snatch_load is None:
+            return None
+        if not math.isfinite(float(self.snatch_load)):
             return None
         return SNATCH_EVENTS[int(self.snatch_event)]
 

@@ -163,7 +163,8 @@ def simulate_case(
     if sample_times is not None:
         sample_times = jnp.asarray(sample_times, dtype=float)
     system = case.system
-    has_burnout = system.burnout_time is not None
+    burnout_time = system.burnout_time
+    has_burnout = burnout_time is not None
     n_sections = len(case.parachute.sections)
     save_steps = save_series or sample_times is not None
     # Elastic lines: a [snatch] table, in flight (the ground test's lines are rigid).
@@ -179,7 +180,7 @@ def simulate_case(
         sample_times=sample_times,
         save_series=save_series,
         save_steps=save_steps,
-        burnout_time=jnp.inf if not has_burnout else system.burnout_time,
+        burnout_time=jnp.inf if burnout_time is None else burnout_time,
         n_sections=n_sections,
         deployment_segments=deployment_segments,
         snatch_segments=snatch_segments,

@@ -220,7 +220,7 @@ def system_weight(case, system: str | None = None) -> dict[str, FloatScalar]:
             case); ``None`` for ``case.deployment.system``.
     """
     parts = _selected_system(case, system).hardware_weight(case)
-    parts["total"] = sum(parts.values())  # type: ignore[assignment]  # (not empty)
+    parts["total"] = sum(parts.values())
     return parts
 
 

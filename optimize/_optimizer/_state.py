@@ -118,7 +118,7 @@ def step(problem: AbstractProblem, state: SolverState, options: Options) -> Solv
     f, g = outputs[0], outputs[1]
     violation = float(np.max(np.maximum(0.0, -g), initial=0.0))
     lagrangian = state.lagrangian.updated(g)
-    converged = (
+    converged = bool(
         violation < options.tolerance
         and abs(f - state.last_objective)
         < options.tolerance * lagrangian.objective_scale
