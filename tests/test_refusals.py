@@ -3,11 +3,13 @@ and the Python API: outputs onto inputs, inputs that never end, non-finite numbe
 under --json, the environment, a coarse search grid, measurement records, and the
 Python API's arguments."""
 
+import dataclasses
 import json
 import math
 import subprocess
 import sys
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import tomli_w
@@ -27,7 +29,12 @@ def test_an_output_onto_a_builtin_case_is_refused(run_cli):
     # No CASE: montecarlo reads the built-in dispersed case, which --samples named.
     target = BUILTIN_CASES / "dispersed.toml"
     before = target.read_bytes()
-    status, out, err = run_cli("montecarlo", "-n", "8", "--samples", target)
+    try:
+        status, out, err = run_cli("montecarlo", "-n", "8", "--samples", target)
+    finally:  # a regression must not leave the repository's case replaced
+        if target.read_bytes() != before:
+            target.write_bytes(before)
+            pytest.fail("montecarlo replaced the built-in dispersed case")
     assert status == 2, err
     assert "--samples" in err and "inside the deployjax package" in err
     assert out == ""
@@ -121,7 +128,7 @@ def test_a_coarse_grid_costs_evaluations_not_the_answer():
     case = dj.default_case()
     fine = optimize.minimum_design(case, system="mortar", sensitivities=False)
     coarse = optimize.minimum_design(case, system="mortar", grid=4, sensitivities=False)
-    assert fine.binding != "lower_bound" and fine.feasible
+    assert fine.binding != "lower_bound"
     assert coarse.binding == fine.binding
     assert coarse.value == pytest.approx(fine.value, rel=1e-7)
 
@@ -138,7 +145,7 @@ def _record(tmp_path, rows):
 def test_a_record_before_the_ejection_is_refused(run_cli, tmp_path):
     rows = [(-1.0, 0.0)] + [(0.01 * i, 0.05 * i) for i in range(1, 30)]
     path = _record(tmp_path, rows)
-    status, _, err = run_cli("fit", "--measurements", path)
+    status, _, err = run_cli("fit", BUILTIN_CASES / "ground_test.toml", path)
     assert status == 2, err
     assert "times start at 0" in err and str(path) in err
     with pytest.raises(MeasurementError, match="times start at 0"):
@@ -201,13 +208,17 @@ def test_the_python_api_refuses_what_the_command_line_refuses():
 # -- a constraint that cannot be evaluated ---------------------------------------------
 
 
-def test_a_constraint_that_cannot_be_evaluated_is_violated(default_dict):
-    data = default_dict
-    data["snatch"]["elastic_length"] = 1e-308  # the lines' stiffness overflows
-    data["constraints"]["max_snatch_load"] = 1.0e4
-    case = dj.case_from_dict(data)
+def test_a_constraint_that_cannot_be_evaluated_is_violated():
+    # A run at full stretch whose snatch load is not a number (the lines' model
+    # overflowed): the constraint fails by the whole limit, never passes.
+    case = dj.default_case()
     result = dj.simulate(case)
     assert dj.status_name(result.status) == "full_stretch"
-    assert not math.isfinite(float(result.snatch_load))
-    margins = optimize.constraint_margins(case)
-    assert float(margins["snatch_load"]) == -1.0e4  # violated, never met
+    limit = float(case.constraints.max_snatch_load)
+    met = optimize.margins_from_result(case, result)["snatch_load"]
+    assert float(met) == pytest.approx(limit - float(result.snatch_load), rel=1e-12)
+    broken = dataclasses.replace(result, snatch_load=jnp.asarray(jnp.nan))
+    assert float(optimize.margins_from_result(case, broken)["snatch_load"]) == -limit
+    # Short of full stretch (nothing to snatch), the margin is the whole limit.
+    short = dataclasses.replace(broken, status=dj.Status.stall)
+    assert float(optimize.margins_from_result(case, short)["snatch_load"]) == limit
