@@ -96,15 +96,31 @@ def parameter_difference(
     rel_step: float = 1e-6,
 ) -> Any:
     """d f(case) / d (the parameter of ``case`` at ``path``) by a central difference
-    (`central_difference`; ``deployjax.set_parameter`` moves the parameter)."""
-    from deployjax import get_parameter, set_parameter
+    (`central_difference`; ``deployjax.set_parameter`` moves the parameter). At an
+    end of the parameter's physical range (``set_parameter`` refuses a step across
+    it) the difference is one-sided, of the same second order:
+    ``(-3 f(x) + 4 f(x + h) - f(x + 2h)) / 2h``, or its mirror image."""
+    import jax
 
-    return central_difference(
-        lambda value: f(set_parameter(case, path, value)),
-        float(get_parameter(case, path)),
-        step,
-        rel_step=rel_step,
-    )
+    from deployjax import CaseError, get_parameter, set_parameter
+
+    x = float(get_parameter(case, path))
+    h = rel_step * max(abs(x), 1.0) if step is None else step
+    try:
+        set_parameter(case, path, x - h)
+        set_parameter(case, path, x + h)
+    except CaseError:
+        sign = -1.0
+        try:
+            set_parameter(case, path, x - 2 * h)
+        except CaseError:
+            sign = 1.0  # the range ends below x: step up
+        values = [f(set_parameter(case, path, x + sign * k * h)) for k in (0, 1, 2)]
+        return jax.tree.map(
+            lambda a, b, c: sign * (-3 * float(a) + 4 * float(b) - float(c)) / (2 * h),
+            *values,
+        )
+    return central_difference(lambda value: f(set_parameter(case, path, value)), x, h)
 
 
 # --------------------------------------------------------------------------------------

@@ -190,7 +190,7 @@ def test_the_python_api_refuses_what_the_command_line_refuses():
     with without_type_checks():  # the functions' own refusals, not the annotations'
         with pytest.raises(TypeError, match="case: expected a deployjax.Case"):
             dj.simulate(None)
-        with pytest.raises(TypeError, match="gradient_case: expected"):
+        with pytest.raises(ValueError, match="gradient_case: None is not shaped"):
             dj.gradient_by_path(None, case)
         with pytest.raises(ValueError, match="status: 99 is not a status code"):
             dj.status_name(99)

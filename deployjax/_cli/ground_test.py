@@ -76,14 +76,17 @@ def _cmd_fit(args) -> int:
     )
     case = _load_ground_test(args)
     from .._casefile.measurements import MeasurementError, read_measurements
-
     from .._studies.fit import fit_resistance
 
     try:
         data = read_measurements(args.measurements)
         fit = fit_resistance(case, data["t"], data["x"], data.get("rate"))
     except MeasurementError as error:  # the file, or its points against the case
-        raise _BadInput(str(error).replace("measurements: ", f"{args.measurements}: ", 1) if str(error).startswith("measurements: ") else str(error)) from None
+        raise _BadInput(
+            str(error).replace("measurements: ", f"{args.measurements}: ", 1)
+            if str(error).startswith("measurements: ")
+            else str(error)
+        ) from None
 
     def plot(path):
         from .._plot.deployment import plot_fit

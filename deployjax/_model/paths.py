@@ -249,8 +249,11 @@ def gradient_by_path(
     Returns:
         ``{path: derivative}`` for every path of ``parameter_paths(case, system=...)``.
     """
-    require_case(gradient_case, "gradient_case")
     require_case(case)
+    if gradient_case is None:
+        raise ValueError(
+            "gradient_case: None is not shaped like the case (pass jax.grad(f)(case))"
+        )
     out: dict[str, float] = {}
     for path in parameter_paths(case, system=system):
         value = gradient_case

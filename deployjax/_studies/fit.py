@@ -229,14 +229,11 @@ def fit_resistance(
     x(t) (and, when given, rates), over F_fr and K of each covered section at once. The
     section parameters in ``case`` are the starting guesses. Levenberg-Marquardt
     (optimistix) on log F_fr and log K, with forward-mode derivatives through the ODE
-    solve. Standard errors
-    come from the Jacobian at the optimum: ``cov = s^2 (J^T J)^-1`` with ``s^2`` the
+    solve. Standard errors come from the Jacobian at the optimum: ``cov = s^2 (J^T J)^-1`` with ``s^2`` the
     residual variance. With rates, positions and rates are weighted by the inverse of
     their residual RMS from a first, positions-only fit.
 
-    Raises:
-        MeasurementError: a record that breaks the rules of
-            `deployjax._casefile.measurements.check_record` (also those of a file).
+    Raises a `MeasurementError` for a record that breaks `check_record`'s rules.
     """
     check_ground_test_case(case)
     total_length = float(case.parachute.total_length)
