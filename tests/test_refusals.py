@@ -222,3 +222,29 @@ def test_a_constraint_that_cannot_be_evaluated_is_violated():
     # Short of full stretch (nothing to snatch), the margin is the whole limit.
     short = dataclasses.replace(broken, status=dj.Status.stall)
     assert float(optimize.margins_from_result(case, short)["snatch_load"]) == limit
+
+
+# -- draws outside a model's range ----------------------------------------------------
+
+
+def test_draws_stay_inside_the_atmosphere_models_range(default_dict):
+    # The US 1976 atmosphere covers 0 to 86 km. Bounds outside it are refused (a
+    # uniform over -1 to 90 km); an unbounded distribution's tail is truncated.
+    data = default_dict
+    data["atmosphere"] = {"model": "us1976"}
+    data["flight"]["altitude"] = 80000.0
+    uniform = {"distribution": "uniform", "low": -1000.0, "high": 90000.0}
+    data["dispersions"] = [{"parameter": "flight.altitude", **uniform}]
+    with pytest.raises(
+        dj.CaseError, match=r"dispersions\[0\]\.low: must be in \[0, 86000\]"
+    ):
+        dj.case_from_dict(data)
+    normal = {"distribution": "normal", "std": 5000.0}
+    data["dispersions"] = [{"parameter": "flight.altitude", **normal}]
+    case = dj.case_from_dict(data)
+    result = dj.monte_carlo(case, 200, seed=0)
+    altitudes = result.values[:, result.parameters.index("flight.altitude")]
+    # A truncated normal: inside the range, about a fifth of it above 84 km.
+    assert altitudes.max() <= 86000.0 and np.mean(altitudes > 84000.0) > 0.1
+    with pytest.raises(dj.CaseError, match=r"flight\.altitude: must be"):
+        dj.set_parameter(case, "flight.altitude", 90000.0)

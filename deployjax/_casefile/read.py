@@ -24,7 +24,6 @@ from .._model.parachute import Parachute, Section
 from .._model.systems import SYSTEMS
 from .errors import CaseError
 from .schema import (
-    ATMOSPHERE_MODELS,
     REQUIRED_TABLES,
     TABLES,
     TOP_LEVEL_KEYS,
@@ -39,6 +38,7 @@ from .validate import (
     check_table,
     check_value,
     describe,
+    physical_range,
     quote,
     suggest,
 )
@@ -143,9 +143,9 @@ def _build_case(data: Any, system: str | None, source: str) -> Case:
         )
         raise CaseError(selected, f"missing required table ({why})")
 
-    altitude_range = ATMOSPHERE_MODELS[model].altitude
+    altitude_range = physical_range("flight.altitude", model)  # the model's range
     altitude = float(parts["flight"].altitude)
-    if altitude_range is not None and altitude not in altitude_range:
+    if altitude not in altitude_range:
         raise CaseError(
             "flight.altitude",
             f"must be {altitude_range} for atmosphere model {quote(model)}, got "

@@ -277,7 +277,13 @@ def check_design_variable(
 
 
 def physical_range(path: str, model: str) -> Range:
-    """The range of values the case file allows for the parameter at ``path``."""
+    """The range of values the case file allows for the parameter at ``path``: the
+    key's own, and for ``flight.altitude`` the atmosphere model's (the US 1976
+    standard atmosphere covers 0 to 86 km). Every door uses it: the case file,
+    `set_parameter`, design-variable bounds and the truncation of Monte-Carlo
+    draws."""
+    if path == "flight.altitude" and ATMOSPHERE_MODELS[model].altitude is not None:
+        return ATMOSPHERE_MODELS[model].altitude
     rule = _rule_for(path, model)
     return Range() if rule is None or rule.range is None else rule.range
 
