@@ -45,7 +45,8 @@ def _systems(case: Case, systems: Sequence[str] | None) -> tuple[str, ...]:
 
 def _describe_violations(design: OptimizedDesign) -> str:
     return ", ".join(
-        f"{c} by {-design.margins[c]:.4g} {MARGIN_UNITS[c].split(' ')[0]}"
+        # The unit without its parenthetical remark: "m/s (m when short ...)".
+        f"{c} by {-design.margins[c]:.4g} {MARGIN_UNITS[c].split(' (')[0]}"
         for c in design.violated
     )
 

@@ -686,7 +686,7 @@ def test_snatch_failures_equal_a_count_from_single_simulations(
         assert np.isnan(load) == np.isnan(float(result.line_stretch_time))
         loads.append(load)
         failed["slack"].append(float(result.min_tension) < 0.0)
-        failed["stall"].append(status in ("stall", "canopy_retained"))
+        failed["stall"].append(not reached)  # short of full stretch
         failed["late"].append(
             status == "time_limit" or (reached and float(result.deployment_time) > 2.0)
         )

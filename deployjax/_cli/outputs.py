@@ -121,6 +121,8 @@ def check_outputs(
     for option, name in files.items():
         if name is None:
             continue
+        if not str(name).strip():
+            raise OutputError(f"{option}: an empty file name; give a file to write")
         path = Path(name)
         identity = _identity(path)
         if identity in read:

@@ -3,16 +3,21 @@
 A mode's *shortfall* is how far a run misses its requirement (> 0: missed):
 
 * ``slack``: ``constraints.min_tension`` - min T_V (N): the lines went slack;
-* ``stall``: the total length - the deployed length (m): the run stopped short
-  (the rate fell to zero, or the canopy stayed in the bag);
+* ``stall``: the total length - the deployed length (m): the run stopped short of
+  full stretch, whatever stopped it (the rate fell to zero, the canopy stayed in
+  the bag, the time limit, a solver failure);
 * ``late``: the time of full stretch - ``constraints.max_deployment_time`` (s);
 * ``snatch`` (only for a case that sets ``constraints.max_snatch_load``, see
   `failure_modes`): the snatch load - ``max_snatch_load`` (N), the largest line
   tension from line stretch on. A run short of line stretch snatches nothing: its
   shortfall is -``max_snatch_load`` (it fails by ``stall`` or ``late`` instead).
 
-The rules ([`MonteCarloResult.failures`][deployjax.MonteCarloResult.failures])
-count a sample as failed by its shortfall and its status; the smoothed indicators
+Each mode means one thing for the counts and the smoothed estimate, so that the
+derivative reported for a mode is that of the probability counted for it. The rules
+([`MonteCarloResult.failures`][deployjax.MonteCarloResult.failures]) count a sample
+as failed where its shortfall is positive (a run short of full stretch has a
+positive ``stall`` shortfall: its status is anything but ``full_stretch``); the
+smoothed indicators
 ([`failure_sensitivity`][deployjax.failure_sensitivity]) replace each step by a
 smooth function of the same shortfall, so that the probability they estimate has a
 derivative. Both are written here, beside each other, for NumPy (the counts) and
@@ -24,7 +29,7 @@ import numpy as np
 from .._engine.status import Status, status_code
 
 #: The failure modes a sample is counted under (a sample may fail in several):
-#: ``any`` (one of the others, or a solver failure) first. A case that sets
+#: ``any`` (one of the others) first. A case that sets
 #: ``constraints.max_snatch_load`` has ``snatch`` as well (`failure_modes`).
 FAILURE_MODES: tuple[str, ...] = ("any", "slack", "stall", "late")
 
@@ -83,20 +88,16 @@ def snatch_shortfall(snatch_load, max_snatch_load):
 def failure_rules(status, slack, late, snatch=None) -> dict:
     """Per-sample failures (booleans) from the status codes ``status`` and the
     ``slack`` and ``late`` shortfalls (NumPy or JAX): slack lines (a positive
-    slack shortfall), ``stall`` (the run's status: a stall, or a canopy that
-    stayed in the bag), ``late`` (the time limit, or full stretch after the
-    allowed time), with a ``snatch`` shortfall ``snatch`` (a positive one) and
-    ``any`` (one of those, or a solver failure)."""
-    stalled = (status == int(status_code(Status.stall))) | (
-        status == int(status_code(Status.canopy_retained))
-    )
-    time_limit = status == int(status_code(Status.time_limit))
-    solver = status == int(status_code(Status.solver_failure))
-    reached = status == int(status_code(Status.full_stretch))
+    slack shortfall), ``stall`` (short of full stretch: any status but
+    ``full_stretch``, the sign of the stall shortfall), ``late`` (full stretch, or
+    the run's end short of it, after the allowed time), with a ``snatch`` shortfall ``snatch`` (a
+    positive one) and ``any`` (one of those): the events whose smoothed
+    probabilities `smoothed_failures` estimates."""
+    stalled = status != int(status_code(Status.full_stretch))
     slack_lines = slack > 0
-    too_late = time_limit | (reached & (late > 0))
+    too_late = late > 0
     rules = {
-        "any": slack_lines | stalled | too_late | solver,
+        "any": slack_lines | stalled | too_late,
         "slack": slack_lines,
         "stall": stalled,
         "late": too_late,
