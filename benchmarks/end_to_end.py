@@ -22,14 +22,15 @@ from summary import Rows, fmt, get
 
 def measure(ctx) -> dict:
     """Wall time of ``deployjax optimize`` per system and ``deployjax trade``, each
-    from a fresh process with an empty compilation cache (a quick run: one system,
-    with the cache it inherits)."""
+    from a fresh process with an empty compilation cache (a quick run: the trade
+    alone, with the cache it inherits)."""
     command = deployjax_command(ctx)
     repeats = 1 if ctx.quick else 2
     out = {"optimize": {}, "trade": {}}
     if ctx.quick:
         out["note"] = QUICK_CACHE_NOTE
-    systems = ("drogue",) if ctx.quick else ("mortar", "drogue", "rocket")
+    # A quick run: the trade alone (it optimizes every system).
+    systems = () if ctx.quick else ("mortar", "drogue", "rocket")
     runs = [
         (f"optimize --system {s}", ["optimize", "--system", s, "--json"])
         for s in systems

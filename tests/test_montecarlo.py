@@ -844,3 +844,21 @@ def test_robust_verification_counts_snatch_failures(snatch_case, snatch_run):
     assert check["modes"]["snatch"] == expected["snatch"]
     assert check["estimate"] == expected["any"]["estimate"]
     assert expected["any"]["failures"] > expected["slack"]["failures"]
+
+
+def test_failure_modes_mean_the_same_for_counts_and_smoothed_estimates(snatch_case):
+    # Every run stopped by a 0.3 s time limit, before full stretch and long before
+    # the allowed 2 s: short of full stretch (stall) and not late, counted and
+    # smoothed alike (the time limit is a leaf: the programs of the runs above).
+    case = dj.set_parameter(snatch_case, "simulation.time_limit", 0.3)
+    result = dj.monte_carlo(case, SNATCH_N, seed=SNATCH_SEED)
+    assert result.outcomes()["time_limit"] == SNATCH_N
+    counted = result.failure_probability()
+    assert counted["stall"]["failures"] == SNATCH_N
+    assert counted["late"]["failures"] == 0
+    assert counted["any"]["failures"] == SNATCH_N
+    velocity = "mortar.ejection_velocity"
+    smoothed = dj.failure_sensitivity(case, [velocity], SNATCH_N, seed=SNATCH_SEED)
+    assert smoothed["smoothed"]["stall"] > 0.99
+    assert smoothed["smoothed"]["late"] < 1e-6
+    assert smoothed["smoothed"]["any"] > 0.99

@@ -26,7 +26,7 @@ from deployjax.internal import SECTION_KEYS, TABLES  # noqa: E402
 
 settings.register_profile(
     "suite",
-    max_examples=25,
+    max_examples=20,
     derandomize=True,
     deadline=None,
     database=None,

@@ -242,8 +242,7 @@ def test_draws_stay_inside_the_atmosphere_models_range(default_dict):
     normal = {"distribution": "normal", "std": 5000.0}
     data["dispersions"] = [{"parameter": "flight.altitude", **normal}]
     case = dj.case_from_dict(data)
-    result = dj.monte_carlo(case, 200, seed=0)
-    altitudes = result.values[:, result.parameters.index("flight.altitude")]
+    altitudes = dj.draw_samples(case, range(200), seed=0)["flight.altitude"]
     # A truncated normal: inside the range, about a fifth of it above 84 km.
     assert altitudes.max() <= 86000.0 and np.mean(altitudes > 84000.0) > 0.1
     with pytest.raises(dj.CaseError, match=r"flight\.altitude: must be"):
@@ -256,22 +255,3 @@ def test_draws_stay_inside_the_atmosphere_models_range(default_dict):
 def test_an_empty_output_name_is_named_as_such(run_cli):
     status, _, err = run_cli("simulate", "--plot", "")
     assert status == 2 and "--plot: an empty file name" in err
-
-
-# -- one meaning for each failure mode ------------------------------------------------
-
-
-def test_failure_modes_mean_the_same_for_counts_and_smoothed_estimates():
-    # Every run stopped by a 0.3 s time limit, before full stretch and long before
-    # the allowed 2 s: short of full stretch (stall) and not late, counted and
-    # smoothed alike.
-    text = (BUILTIN_CASES / "dispersed.toml").read_text()
-    case = dj.loads_case(text.replace("time_limit = 20.0", "time_limit = 0.3"))
-    result = dj.monte_carlo(case, 16, seed=0)
-    assert result.outcomes()["time_limit"] == 16
-    counted = result.failure_probability()
-    assert counted["stall"]["failures"] == 16 and counted["late"]["failures"] == 0
-    assert counted["any"]["failures"] == 16
-    smoothed = dj.failure_sensitivity(case, ["vehicle.mass"], 16, seed=0)["smoothed"]
-    assert smoothed["stall"] > 0.99 and smoothed["late"] < 1e-6
-    assert smoothed["any"] > 0.99

@@ -282,8 +282,9 @@ def physical_range(path: str, model: str) -> Range:
     standard atmosphere covers 0 to 86 km). Every door uses it: the case file,
     `set_parameter`, design-variable bounds and the truncation of Monte-Carlo
     draws."""
-    if path == "flight.altitude" and ATMOSPHERE_MODELS[model].altitude is not None:
-        return ATMOSPHERE_MODELS[model].altitude
+    altitudes = ATMOSPHERE_MODELS[model].altitude
+    if path == "flight.altitude" and altitudes is not None:
+        return altitudes
     rule = _rule_for(path, model)
     return Range() if rule is None or rule.range is None else rule.range
 
