@@ -277,7 +277,7 @@ BAD_OPTIONS = [
         "flight-velocity --ground-pack-weight 1e300 --flight-pack-weight 1e-300 "
         "--vehicle-weight 1e300 --ground-velocity 1e300 --ground-pressure 0 "
         "--flight-pressure 0 --bore-area 1e300 --stroke 1e300",
-        "eq. (10) overflows",
+        "eq. (10) gives no finite velocity",
     ),
 ]
 

@@ -255,3 +255,31 @@ def test_draws_stay_inside_the_atmosphere_models_range(default_dict):
 def test_an_empty_output_name_is_named_as_such(run_cli):
     status, _, err = run_cli("simulate", "--plot", "")
     assert status == 2 and "--plot: an empty file name" in err
+
+
+def test_a_tiny_weight_is_not_called_too_large(run_cli):
+    args = ["--ground-pack-weight", "5e-324", "--flight-pack-weight", "300"]
+    args += ["--vehicle-weight", "8000", "--ground-velocity", "40"]
+    args += ["--ground-pressure", "101325", "--flight-pressure", "300"]
+    args += ["--bore-area", "0.07", "--stroke", "0.6"]
+    status, _, err = run_cli("flight-velocity", *args)
+    assert status == 2
+    assert "far too large or too small" in err and "too large:" not in err
+
+
+def test_gravity_on_a_level_flight_path_is_an_unread_dispersion(default_dict):
+    data = default_dict
+    data["flight"]["flight_path_angle"] = 0.0
+    data["dispersions"] = [
+        {"parameter": "planet.gravity", "distribution": "normal", "std": 0.1}
+    ]
+    case = dj.case_from_dict(data)
+    unread = dict(dj.unread_dispersions(case))
+    assert "flight path is level" in unread["planet.gravity"]
+    data["flight"]["flight_path_angle"] = 30.0
+    assert dj.unread_dispersions(dj.case_from_dict(data)) == ()
+
+
+def test_a_solver_failure_names_both_causes():
+    description = dj.Status[dj.Status.solver_failure]  # the item's message
+    assert "max_steps" in description and "overflowed" in description

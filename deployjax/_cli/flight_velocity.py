@@ -63,8 +63,9 @@ def _cmd_flight_velocity(args) -> int:
     from .._model.relations import flight_ejection_feasible, flight_ejection_velocity
 
     too_large = _BadInput(
-        "the options are too large: eq. (10) overflows (give the weights in N, "
-        "the pressures in Pa, the bore area in m^2 and the stroke in m)"
+        "eq. (10) gives no finite velocity for these options: one of them is far too "
+        "large or too small (a weight of 5e-324 N divides to infinity); give the "
+        "weights in N, the pressures in Pa, the bore area in m^2 and the stroke in m"
     )
     try:
         feasible = bool(flight_ejection_feasible(**values))

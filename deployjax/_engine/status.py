@@ -13,7 +13,11 @@ class Status(eqx.Enumeration):
     full_stretch = "the parachute reached full stretch (x = total length)"
     stall = "the deployment rate fell to zero before full stretch"
     time_limit = "the run reached simulation.time_limit before full stretch or stall"
-    solver_failure = "the ODE solver failed (e.g. simulation.max_steps was too small)"
+    solver_failure = (
+        "the ODE solver failed: it needed more than simulation.max_steps steps, or "
+        "the model overflowed (a case value far outside any physical one, e.g. a "
+        "line stiffness of 1e308 N)"
+    )
     canopy_retained = (
         "the line tension at line stretch peaked below bag.canopy_release_load: the "
         "canopy stayed in the bag"

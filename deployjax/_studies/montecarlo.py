@@ -94,6 +94,13 @@ class DispersionWarning(UserWarning):
     [`unread_dispersions`][deployjax.unread_dispersions])."""
 
 
+def _level_flight(case: Case) -> bool:
+    """Whether the flight path is level in every sample (angle 0, not dispersed)."""
+    dispersed = {d.parameter for d in case.dispersions}
+    angle = float(case.flight.sin_flight_path_angle)
+    return angle == 0.0 and "flight.flight_path_angle" not in dispersed
+
+
 def unread_dispersions(case: Case) -> tuple[tuple[str, str], ...]:
     """The dispersed parameters that the run of ``case`` (its system) does not read,
     each with the reason: another system's table, a mortar dimension that only the
@@ -117,6 +124,11 @@ def unread_dispersions(case: Case) -> tuple[tuple[str, str], ...]:
             "constant"
         ):
             reason = "the atmosphere is constant: the altitude changes nothing"
+        elif d.parameter == "planet.gravity" and _level_flight(case):
+            reason = (
+                "the flight path is level (flight.flight_path_angle = 0, not "
+                "dispersed): gravity enters the run as g sin(gamma) only"
+            )
         else:
             continue
         unread.append((d.parameter, reason))
