@@ -21,8 +21,11 @@ def _pyplot(path):
 
 
 def _save(fig, path):
+    """Write ``fig`` to ``path`` and close it (a loop of written plots keeps no
+    figures open); without a path it is returned open, to be shown."""
     if path is not None:
         fig.savefig(path, dpi=120)
+        _pyplot(path).close(fig)
     return fig
 
 

@@ -283,3 +283,19 @@ def test_gravity_on_a_level_flight_path_is_an_unread_dispersion(default_dict):
 def test_a_solver_failure_names_both_causes():
     description = dj.Status[dj.Status.solver_failure]  # the item's message
     assert "max_steps" in description and "overflowed" in description
+
+
+# -- what the property-based test found ------------------------------------------------
+
+
+def test_written_plots_leave_no_figure_open(run_cli, tmp_path):
+    # 2,000 option sets in one process opened a figure per Monte-Carlo plot and
+    # never closed it (matplotlib warned at 20).
+    import matplotlib.pyplot as plt
+
+    before = len(plt.get_fignums())
+    for name in ("a.png", "b.png"):
+        status, _, err = run_cli("montecarlo", "-n", "4", "--plot", tmp_path / name)
+        assert status == 0, err
+        assert (tmp_path / name).stat().st_size > 0
+    assert len(plt.get_fignums()) == before

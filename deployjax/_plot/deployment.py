@@ -299,6 +299,7 @@ def plot_monte_carlo(result, path: str | Path | None = None):
     axes[2].set_title(f"{result.samples} samples, seed {result.seed}")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    if path is not None:
+    if path is not None:  # written: closed, as the other plots (no figure leaks)
         fig.savefig(path, dpi=120)
+        plt.close(fig)
     return fig
