@@ -236,6 +236,8 @@ def test_runs_that_end_at_the_start_are_results(tmp_path, run_cli, status):
     code, stdout, _ = run_cli("simulate", path)
     assert code == 0 and f"status:               {status} (" in stdout
     assert "the run ended at t = 0" in stdout
+    failed = "the values below are where the solver stopped" in stdout
+    assert failed == (status == "solver_failure")
     # No derivatives of a run that never moved or whose solver failed: the
     # status and the reason instead, exit 1.
     code, stdout, stderr = run_cli("sensitivities", path, "--json")

@@ -44,6 +44,7 @@ __all__ = [
     "check_table",
     "check_value",
     "describe",
+    "parameter_range",
     "physical_range",
     "quote",
     "suggest",
@@ -287,6 +288,23 @@ def physical_range(path: str, model: str) -> Range:
         return altitudes
     rule = _rule_for(path, model)
     return Range() if rule is None or rule.range is None else rule.range
+
+
+def parameter_range(case: Case, path: str) -> Range:
+    """The range of values the case file allows for the parameter of ``case`` at
+    ``path``: `physical_range`, and for a dispersion's settings those of its
+    distribution (``std`` > 0, ...; ``low`` and ``high`` in the dispersed
+    parameter's own range)."""
+    model = type(case.atmosphere).model
+    if path.startswith("dispersions["):
+        index = int(path[len("dispersions[") : path.index("]")])
+        key = path.rpartition(".")[2]
+        dispersion = case.dispersions[index]
+        if key in ("low", "high"):
+            return physical_range(dispersion.parameter, model)
+        rule = DISPERSION_KEYS[dispersion.distribution].get(key)
+        return Range() if rule is None or rule.range is None else rule.range
+    return physical_range(path, model)
 
 
 def _check_parameter_path(where: str, parameter: str, known, what: str) -> None:

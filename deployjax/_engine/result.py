@@ -202,10 +202,16 @@ class DeploymentResult(eqx.Module):
         ``constraints.max_snatch_load``."""
         out = self.to_json()
         system = "ground test with:     " if ground_test else "system:               "
+        failed = out["status"] == "solver_failure"
         lines = [
             f"case:                 {case.name}",
             f"{system}{case.deployment.system}",
             self.status_line(),
+            *(
+                ["  the values below are where the solver stopped, not results"]
+                if failed
+                else []
+            ),
             f"deployment time:      {out['deployment_time']:.6f} s",
             f"deployed length:      {out['deployed_length']:.4f} m",
             f"rate at end:          {out['rate_at_end']:.4f} m/s",

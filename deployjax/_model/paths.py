@@ -211,7 +211,7 @@ def _check_concrete(case: Case, path: str, value: Any) -> None:
     """A concrete value for ``path`` checked against the case file's rule for it."""
     if isinstance(value, jax.core.Tracer):
         return
-    from .._casefile.validate import physical_range  # the case file's one rule
+    from .._casefile.validate import parameter_range  # the case file's one rule
 
     try:
         numbers = np.asarray(value, dtype=float).reshape(-1)
@@ -219,7 +219,7 @@ def _check_concrete(case: Case, path: str, value: Any) -> None:
         raise CaseError(path, f"expected a number, got {reprlib.repr(value)}") from None
     if isinstance(value, bool | np.bool_) or np.asarray(value).dtype == bool:
         raise CaseError(path, f"expected a number, got {reprlib.repr(value)}")
-    allowed = physical_range(path, type(case.atmosphere).model)
+    allowed = parameter_range(case, path)
     for number in numbers:
         if not np.isfinite(number):
             raise CaseError(path, f"must be finite, got {float(number)!r}")
