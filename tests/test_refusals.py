@@ -174,6 +174,10 @@ def test_set_parameter_applies_the_case_files_rules():
         dj.set_parameter(case, "vehicle.mass", math.nan)
     with pytest.raises(dj.CaseError, match=r"mortar\.ejection_velocity"):
         dj.set_parameters(case, {"mortar.ejection_velocity": np.array([40.0, -1.0])})
+    with pytest.raises(dj.CaseError, match=r"vehicle\.mass: expected a number"):
+        dj.set_parameter(case, "vehicle.mass", "900")
+    with pytest.raises(dj.CaseError, match=r"vehicle\.mass: expected a number"):
+        dj.set_parameter(case, "vehicle.mass", True)
     dispersed = dj.load_case(BUILTIN_CASES / "dispersed.toml")
     with pytest.raises(dj.CaseError, match=r"dispersions\[0\]\.std: must be > 0"):
         dj.set_parameter(dispersed, "dispersions[0].std", -1.0)

@@ -213,6 +213,8 @@ def _check_concrete(case: Case, path: str, value: Any) -> None:
         return
     from .._casefile.validate import parameter_range  # the case file's one rule
 
+    if isinstance(value, str | bytes):  # NumPy would read "5" as 5.0
+        raise CaseError(path, f"expected a number, got {reprlib.repr(value)}")
     try:
         numbers = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
