@@ -16,7 +16,7 @@ import tomllib
 
 import pytest
 import tomli_w
-from helpers import ROOT, set_path
+from helpers import ROOT, set_path, split_path
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
@@ -84,8 +84,6 @@ def _value_for(original):
 
 
 def _get(data, path):
-    from helpers import split_path
-
     node = data
     for token in split_path(path):
         node = node[token]

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import tomli_w
-from helpers import ROOT, run_deployjax, without_type_checks
+from helpers import ROOT, run_deployjax, split_path, without_type_checks
 
 import deployjax as dj
 import optimize
@@ -99,15 +99,19 @@ def test_non_finite_results_are_null_with_the_reason(run_cli, tmp_path, default_
     case = tmp_path / "dense.toml"
     case.write_text(tomli_w.dumps(data))
     status, out, err = run_cli("simulate", case, "--json")
-    assert status in (0, 1), err
-    document = json.loads(out)  # strict JSON: json.loads refuses NaN only if told to
+    assert status == 0, err  # a run that failed is a result with its status
+    document = json.loads(out)
     text = out.replace(" ", "")
     assert "NaN" not in text and "Infinity" not in text
     listed = document["non_finite"]
-    assert listed["keys"] and "not a finite number" in listed["reason"]
-    for key in listed["keys"]:
-        assert document[key.split(".")[0].split("[")[0]] is None or "." in key
-    assert "not a finite number" in err
+    assert "min_tension" in listed["keys"]
+    assert "not a finite number" in listed["reason"]
+    for key in listed["keys"]:  # each listed place holds null
+        node = document
+        for token in split_path(key):
+            node = node[token]
+        assert node is None, key
+    assert "min_tension" in err and "not a finite number" in err
 
 
 # -- the environment ------------------------------------------------------------------

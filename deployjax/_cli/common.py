@@ -178,18 +178,19 @@ def _finite(value, path: str, found: list[str]):
     return value
 
 
-def json_text(document, *, indent: int | None = None) -> str:
+def json_text(document, *, indent: int | None = None, warn: bool = True) -> str:
     """``document`` as strict JSON (RFC 8259 has no NaN or infinity): every
     non-finite number is null, and a dict document lists where under
-    ``"non_finite": {"keys": [...], "reason": ...}``; a warning naming them goes to
-    stderr."""
+    ``"non_finite": {"keys": [...], "reason": ...}``; with ``warn``, a warning
+    naming them goes to stderr (once per result: a second copy of the same
+    document, a report file, passes ``warn=False``)."""
     import json
 
     found: list[str] = []
     clean = _finite(document, "", found)
     if found and isinstance(clean, dict):
         clean["non_finite"] = {"keys": found, "reason": NON_FINITE_REASON}
-    if found:
+    if found and warn:
         shown = ", ".join(found[:8]) + (", ..." if len(found) > 8 else "")
         print(f"deployjax: warning: {shown}: {NON_FINITE_REASON}", file=sys.stderr)
     return json.dumps(clean, allow_nan=False, indent=indent)

@@ -61,7 +61,7 @@ class PluginContext:
     ``check_outputs(files, inputs=..., plots=..., directories=...)`` checks output
     options before the work (a problem exits 2) and ``write_outputs(command,
     writers)`` writes them after the result is printed (a failure is one line and
-    exit 1); ``json_text(document, indent=None)`` is a result as strict JSON
+    exit 1); ``json_text(document, indent=None, warn=True)`` is a result as strict JSON
     (non-finite numbers null, listed under ``"non_finite"`` with the reason)."""
 
     def __init__(self, add_case_arguments):

@@ -92,7 +92,7 @@ def _cmd_trade(args, context) -> int:
             "--report",
             args.report,
             lambda path: _write_report(
-                Path(path), study, sweeps, context.json_text(out, indent=2)
+                Path(path), study, sweeps, context.json_text(out, indent=2, warn=False)
             ),
         )
     ]
