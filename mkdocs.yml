@@ -90,6 +90,7 @@ nav:
   - Flight test: flight-test.md
   - Performance: performance.md
   - Verification: verification.md
+  - Mutation testing: mutation.md
   - Libraries: libraries.md
   - Internals: internals.md
   - Notebooks:

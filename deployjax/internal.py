@@ -16,6 +16,9 @@ from ._engine.simulate import prepare_simulation as prepare_simulation
 from ._engine.tangent import ELASTIC_OUTPUTS as ELASTIC_OUTPUTS
 from ._engine.tangent import ResultTangent as ResultTangent
 from ._engine.tangent import _result_tangent as result_tangent
+from ._engine.tracking import close as close_tracker
+from ._engine.tracking import interval_minimum as interval_minimum
+from ._engine.tracking import tracking_solver as tracking_solver
 from ._model.atmosphere import ATMOSPHERES as ATMOSPHERES
 from ._model.case import require_case as require_case
 from ._model.dynamics import segment_at as segment_at
@@ -37,6 +40,8 @@ from ._runtime.files import _compile_lock as compile_lock
 from ._runtime.keys import CPU_COMPILER_OPTIONS as CPU_COMPILER_OPTIONS
 from ._runtime.keys import compiler_options as compiler_options
 from ._runtime.store import BoundCalls as BoundCalls
+from ._studies.failure import smoothed_failures as smoothed_failures
+from ._studies.failure import snatch_shortfall as snatch_shortfall
 from ._studies.sensitivity import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
 from ._studies.sensitivity import reported_paths as reported_paths
 from ._studies.sensitivity import result_jacobian as result_jacobian
@@ -49,6 +54,7 @@ __all__ = [
     "compile_lock",
     "simulate_jit",
     "result_tangent",
+    "close_tracker",
 ]
 
 #: The command line's names, imported when first asked for (module ``__getattr__``):

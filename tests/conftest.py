@@ -237,7 +237,9 @@ def pytest_collection_modifyitems(config, items):
     """Groups for ``pytest-xdist --dist loadgroup`` (the suite runs on every core):
     a test module's tests stay on one worker (its module-scoped fixtures are
     computed once), and each notebook is a group of its own (they are the slowest
-    tests). The slowest groups run first."""
+    tests). The slowest groups run first, unless ``DEPLOYJAX_TEST_ORDER=given``
+    (benchmarks/mutation.py: the fastest tests that can kill a mutant run first,
+    in the order its groups name them)."""
 
     def rank(item):
         module = item.module.__name__ if item.module else ""
@@ -252,7 +254,8 @@ def pytest_collection_modifyitems(config, items):
         if name.endswith("test_notebooks") and "[" in item.name:
             name = item.name
         item.add_marker(pytest.mark.xdist_group(name))
-    items.sort(key=rank)
+    if os.environ.get("DEPLOYJAX_TEST_ORDER", "") != "given":
+        items.sort(key=rank)
 
 
 def pytest_configure(config):

@@ -455,8 +455,10 @@ def reference_monte_carlo(case: dict, samples: dict, system: str | None = None):
     """Each drawn sample (``samples``: path -> values) through
     :func:`reference_simulate`, and its failures by the rule docs/uncertainty.md states
     (written here again, not taken from deployjax): ``slack`` when the minimum T_V
-    is below ``constraints.min_tension``, ``stall``, ``late`` (time limit, or full
-    stretch after ``max_deployment_time``), ``any`` of those.
+    is below ``constraints.min_tension``, ``stall`` when the run stopped short of
+    full stretch (whatever stopped it: a stall, the time limit), ``late`` when it
+    ended (at full stretch or short of it) after ``max_deployment_time``, ``any``
+    of those.
 
     Returns a dict of numpy arrays: ``status`` (strings), ``min_tension``,
     ``deployment_time``, and one boolean array per failure mode."""
@@ -479,8 +481,8 @@ def reference_monte_carlo(case: dict, samples: dict, system: str | None = None):
     status = np.array(status)
     tension, time = np.array(tension), np.array(time)
     slack = tension < required
-    stall = status == "stall"
-    late = (status == "time_limit") | ((status == "full_stretch") & (time > latest))
+    stall = status != "full_stretch"
+    late = time > latest
     return {
         "status": status,
         "min_tension": tension,

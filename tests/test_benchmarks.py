@@ -7,6 +7,7 @@ their own."""
 import importlib.util
 import json
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -154,3 +155,54 @@ def test_scipy_reference_is_the_tests_reference():
         )
         for key in ("status", "deployment_time", "min_tension", "rate_at_end"):
             assert ours[key] == theirs[key], (system, key)
+
+
+# ------------------------------------------------------------ mutation testing
+# benchmarks/mutation.py runs for hours (docs/mutation.md); what can go stale
+# without a run is checked here: its groups, operators and the equivalent mutants.
+
+
+def test_mutation_groups_name_existing_modules_and_tests():
+    mutation = _module("_benchmarks_mutation", BENCHMARKS / "mutation.py")
+    config = mutation.load_config()
+    mutated = [module for group in config["group"] for module in group["modules"]]
+    assert len(mutated) == len(set(mutated)), "a module is mutated by two groups"
+    for group in config["group"]:
+        for path in (*group["modules"], *group["tests"]):
+            assert (ROOT / path.split("::")[0]).is_file(), (group["name"], path)
+    for pattern in config["operators"]:
+        re.compile(pattern)
+    # The modules the issue names: the physics, the failure rules, the margins.
+    for module in (
+        "deployjax/_engine/tracking.py",
+        "deployjax/_model/dynamics.py",
+        "deployjax/_studies/failure.py",
+        "optimize/_constraints.py",
+    ):
+        assert module in mutated
+
+
+def test_equivalent_mutants_point_at_lines_that_exist():
+    """Each mutant judged equivalent names its module and a line of it as written
+    today, with a reason; a changed line must be judged again."""
+    mutation = _module("_benchmarks_mutation", BENCHMARKS / "mutation.py")
+    for entry in mutation._equivalents():
+        assert {"module", "operator", "line", "why"} <= set(entry), entry
+        assert set(entry) <= {"module", "operator", "line", "mutant", "why"}, entry
+        assert len(entry["why"]) > 20, entry
+        re.compile(entry["operator"])
+        lines = [
+            line.strip() for line in (ROOT / entry["module"]).read_text().splitlines()
+        ]
+        assert entry["line"].strip() in lines, entry
+        assert entry.get("mutant", "x").strip() not in lines, entry
+
+
+def test_mutation_kill_rate_interval():
+    """The report's 95 % Wilson interval: 5 of 20 gives [0.1119, 0.4687]."""
+    mutation = _module("_benchmarks_mutation", BENCHMARKS / "mutation.py")
+    low, high = mutation.wilson(5, 20)
+    assert low == pytest.approx(0.1119, abs=5e-5) and high == pytest.approx(
+        0.4687, abs=5e-5
+    )
+    assert mutation.wilson(0, 0) == (0.0, 1.0)

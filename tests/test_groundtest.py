@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from helpers import deployjax_json
 from scipy.integrate import solve_ivp
+from scipy.optimize import minimize_scalar
 
 import deployjax as dj
 from deployjax.internal import MeasurementError, read_measurements
@@ -21,8 +22,10 @@ def _ground_dict():
     return tomllib.loads(GROUND_CASE.read_text())
 
 
-def _reference_ground_test(d, system="mortar"):
-    """Eq. (C1) integrated with DOP853, restarted at each section end and burnout."""
+def _reference_ground_test(d, system="mortar", segments=None):
+    """Eq. (C1) integrated with DOP853, restarted at each section end and burnout.
+    With a list ``segments``, each integration piece is appended to it as
+    ``(section index, t_start, t_end, dense solution)``."""
     rho, p = d["atmosphere"]["density"], d["atmosphere"]["pressure"]
     g = d["planet"]["gravity"]
     sections = d["parachute"]["sections"]
@@ -73,7 +76,10 @@ def _reference_ground_test(d, system="mortar"):
             rtol=1e-12,
             atol=1e-12,
             events=(boundary, stall),
+            dense_output=segments is not None,
         )
+        if segments is not None:
+            segments.append((k, t, sol.t[-1], sol.sol))
         t, y = sol.t[-1], sol.y[:, -1]
         if sol.status == 1 and len(sol.t_events[1]):
             return "stall", t, y
@@ -117,6 +123,91 @@ def test_ground_test_stall_matches_reference():
     assert status == dj.status_name(result.status) == "stall"
     np.testing.assert_allclose(result.deployment_time, t_end, rtol=1e-6)
     np.testing.assert_allclose(result.deployed_length, y_end[0], rtol=1e-6)
+
+
+def _reference_ground_tension(d, k, rate, x):
+    """T_V of the ground test written out by hand: eq. (4) with the vehicle held
+    (dv_v/dt = 0) and the lines vertical (gamma = 90 deg), T_V = m' xdot^2 + F_re +
+    m_u g, in section ``k`` (N)."""
+    sections = d["parachute"]["sections"]
+    start = sum(s["length"] for s in sections[:k])
+    density = sections[k]["mass"] / sections[k]["length"]
+    unfurled = sum(s["mass"] for s in sections[:k]) + density * (x - start)
+    kr = sections[k]["pressure_parameter"] * rate
+    resistance = sections[k]["friction"] + (
+        d["atmosphere"]["pressure"] * d["bag"]["area"] * kr / (1 + kr)
+    )
+    return density * rate**2 + resistance + unfurled * d["planet"]["gravity"]
+
+
+def _reference_ground_minimum(d, segments):
+    """(min T_V, its time) over the reference run: a grid scan of each piece refined
+    by Brent's method."""
+    best = (np.inf, np.nan)
+    for k, t0, t1, sol in segments:
+        if not t1 > t0:
+            continue
+        grid = np.linspace(t0, t1, 4001)
+        tension = _reference_ground_tension(d, k, sol(grid)[1], sol(grid)[0])
+        i = int(np.argmin(tension))
+        if tension[i] < best[0]:
+            best = (float(tension[i]), float(grid[i]))
+        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        refined = minimize_scalar(
+            lambda t, k=k, sol=sol: _reference_ground_tension(
+                d, k, sol(t)[1], sol(t)[0]
+            ),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": 1e-13},
+        )
+        if refined.fun < best[0]:
+            best = (float(refined.fun), float(refined.x))
+    return best
+
+
+def _rocket_ground_dict():
+    d = _ground_dict()
+    d["deployment"]["system"] = "rocket"
+    d["rocket"] = {
+        "total_impulse": 2500.0,
+        "thrust": 5000.0,
+        "specific_impulse": 200.0,
+        "mass_fraction": 0.5,
+        "drag_area": 0.01,
+        "wake_factor": 0.5,
+        "initial_rate": 0.0,
+    }
+    return d
+
+
+@pytest.mark.parametrize("system", ["mortar", "rocket", "mortar stall"])
+def test_ground_test_line_tension_matches_reference(system):
+    """The tension at the (fixed) vehicle through the ground test, its minimum and
+    when it occurs, against the scipy model and T_V written out by hand."""
+    d = _rocket_ground_dict() if system == "rocket" else _ground_dict()
+    if system == "mortar stall":
+        d["mortar"]["ejection_velocity"] = 30.0
+    segments = []
+    status, _, _ = _reference_ground_test(d, system.split()[0], segments)
+    minimum, minimum_time = _reference_ground_minimum(d, segments)
+    result = dj.simulate_ground_test(dj.case_from_dict(d))
+    assert dj.status_name(result.status) == status
+    # Measured: 3e-9 (relative) and 3e-9 s; along the run 4e-8.
+    np.testing.assert_allclose(result.min_tension, minimum, rtol=1e-7)
+    np.testing.assert_allclose(result.min_tension_time, minimum_time, atol=1e-7)
+    # Along the run, inside each section (both sides of a section end appear
+    # there, at the same time, with different tensions).
+    history = result.history()
+    checked = 0
+    for k, t0, t1, sol in segments:
+        inside = (history["t"] > t0 + 1e-6) & (history["t"] < t1 - 1e-6)
+        times = history["t"][inside]
+        x, rate = sol(times)
+        expected = _reference_ground_tension(d, k, rate, x)
+        np.testing.assert_allclose(history["tension"][inside], expected, rtol=4e-7)
+        checked += int(inside.sum())
+    assert checked >= 5
 
 
 def test_drogue_ground_test_is_refused():

@@ -65,7 +65,8 @@ def _assert_matches_reference(d, system=None):
     # Tolerances about 10x the worst error measured over the ten cases that use
     # this check (default tolerance of the case): deployment time 9.4e-9, deployed
     # length 8.9e-9 (a stall), rate at end 5.4e-8 (|rate| 7e-16 at a stall),
-    # vehicle speed 6.9e-10, min T_V 1.4e-7 of max(|T_V|, 1 N).
+    # vehicle speed 6.9e-10, min T_V 1.4e-7 of max(|T_V|, 1 N) (3.3e-7 for the
+    # climbing mortar of the gravity test: a factor of 3).
     ref = reference_simulate(d, system)
     result = simulate(case_from_dict(d, system=system))
     assert status_name(result.status) == ref["status"]
@@ -120,6 +121,29 @@ def test_rocket_burnout_after_full_stretch_and_climbing_flight(default_dict):
     d["rocket"]["total_impulse"] = 6000.0  # burns past full stretch
     d["flight"]["flight_path_angle"] = 25.0
     _assert_matches_reference(d, "rocket")
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+@pytest.mark.parametrize("angle", [35.0, -50.0], ids=["climbing", "descending"])
+def test_gravity_along_the_flight_path_matches_reference(default_dict, system, angle):
+    """Gravity's component along the path, g sin(gamma), in eq. (2) and eq. (4),
+    for each system climbing and descending: the run, the altitude it ends at and
+    the minimum T_V against the reference, and far from level flight's (so that a
+    wrong sign or a missing term cannot pass)."""
+    d = copy.deepcopy(default_dict)
+    d["flight"]["flight_path_angle"] = angle
+    result, ref = _assert_matches_reference(d, system)
+    assert ref["status"] == "full_stretch"
+    start = d["flight"]["altitude"]
+    climbed = float(result.altitude_at_end) - start
+    # Measured: the altitude change within 1.2e-8 (relative) of the reference's.
+    np.testing.assert_allclose(climbed, ref["altitude_at_end"] - start, rtol=4e-8)
+    assert np.sign(climbed) == np.sign(angle)
+    level = reference_simulate(default_dict, system)
+    # g sin(gamma) over the run changes the vehicle's speed by about g sin(gamma) t.
+    expected_change = abs(9.80665 * np.sin(np.radians(angle)) * ref["deployment_time"])
+    change = abs(ref["vehicle_velocity_at_end"] - level["vehicle_velocity_at_end"])
+    assert 0.5 * expected_change < change < 1.5 * expected_change
 
 
 def test_us1976_atmosphere_descending(default_dict):
