@@ -268,15 +268,17 @@ def _select(
         db.close()
 
 
-def _retest(group_dir: Path, group: dict) -> bool:
+def _retest(group_dir: Path, group: dict, config: dict) -> bool:
     """Prepare a session to test its surviving mutants again with today's tests:
-    the copy's tests are replaced by the working tree's, and the survivors'
-    results are forgotten. Refused when a mutated module has changed (its mutants
-    would not be the same: start again with ``--fresh``)."""
+    the copy's tests are replaced by the working tree's, and the results of the
+    survivors (but those judged equivalent) are forgotten. Refused when a mutated
+    module has changed (its mutants would not be the same: start again with
+    ``--fresh``)."""
     import sqlite3
 
     for module in group["modules"]:
-        if (ROOT / module).read_bytes() != (group_dir / "src" / module).read_bytes():
+        kept = group_dir / "pristine" / module
+        if (ROOT / module).read_bytes() != kept.read_bytes():
             print(f"   {module} changed since this session began: run it with --fresh")
             return False
     shutil.rmtree(group_dir / "src" / "tests")
@@ -285,14 +287,19 @@ def _retest(group_dir: Path, group: dict) -> bool:
         group_dir / "src" / "tests",
         ignore=shutil.ignore_patterns("__pycache__"),
     )
+    report = collect(
+        group_dir.parent, {"operators": config["operators"], "group": [group]}
+    )
+    again = sorted(survivor["job_id"] for survivor in report["survivors"])
     connection = sqlite3.connect(group_dir / "session.sqlite")
     with connection:
-        forgotten = connection.execute(
-            "DELETE FROM work_results WHERE worker_outcome = 'NORMAL' AND test_outcome = 'SURVIVED'"
-        ).rowcount
+        connection.executemany(
+            "DELETE FROM work_results WHERE job_id = ?", [(job,) for job in again]
+        )
     connection.close()
     print(
-        f"   {forgotten} surviving mutants to test again with today's tests", flush=True
+        f"   {len(again)} surviving mutants to test again with today's tests",
+        flush=True,
     )
     return True
 
@@ -318,12 +325,18 @@ def command_run(args) -> int:
         fresh = args.fresh or not session.exists()
         print(f"== {group['name']}: {', '.join(group['modules'])}", flush=True)
         if args.retest and not fresh:
-            if not _retest(group_dir, group):
+            if not _retest(group_dir, group, config):
                 return 1
         if fresh:
             group_dir.mkdir(parents=True, exist_ok=True)
             session.unlink(missing_ok=True)
             _copy_repository(group_dir / "src")
+            # The unmutated modules, put back before a run goes on (a run that was
+            # killed leaves its last mutant on disk).
+            for module in group["modules"]:
+                pristine = group_dir / "pristine" / module
+                pristine.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(group_dir / "src" / module, pristine)
             (group_dir / "cosmic-ray.toml").write_text(
                 _cosmic_ray_config(group, config)
             )
@@ -350,6 +363,8 @@ def command_run(args) -> int:
                 f"   baseline passed in {time.perf_counter() - started:.0f} s",
                 flush=True,
             )
+        for module in group["modules"]:
+            shutil.copy2(group_dir / "pristine" / module, group_dir / "src" / module)
         pending = _pending(session)
         print(f"   {pending} mutants to run", flush=True)
         started = time.perf_counter()
@@ -485,6 +500,7 @@ def collect(workdir: Path, config: dict) -> dict:
                 row["survived"] += 1
                 survivors.append(
                     {
+                        "job_id": job_id,
                         "module": module,
                         "line_number": mutation.start_pos[0],
                         "line": line.strip(),

@@ -13,7 +13,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import set_path
+from helpers import ROOT, set_path
 from reference import reference_monte_carlo
 
 import deployjax as dj
@@ -192,6 +192,20 @@ def test_smoothed_indicators_by_hand():
         [1.0 - expected[m] for m in ("slack", "stall", "late")], axis=0
     )
     np.testing.assert_allclose(without["any"], union, rtol=1e-13)
+
+
+def test_smoothing_widths_are_the_documented_ones():
+    """The default widths of the smoothed indicators are those docs/uncertainty.md
+    gives a user (a derivative of a failure probability depends on them)."""
+    docs = " ".join((ROOT / "docs" / "uncertainty.md").read_text().split())
+    for phrase in (
+        "tension margin, 20 N wide",
+        "length / 0.5 m)²",
+        "lateness, 0.02 s wide",
+        "above it, 100 N wide",
+    ):
+        assert phrase in docs, phrase
+    assert dj.SMOOTHING == {"slack": 20.0, "stall": 0.5, "late": 0.02, "snatch": 100.0}
 
 
 def test_snatch_shortfall_numpy_and_jax_alike():
