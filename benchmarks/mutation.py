@@ -447,6 +447,12 @@ def wilson(killed: int, total: int, z: float = 1.959964) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def _empty_row(group: dict) -> dict:
+    """A module's counts before any of its mutants is counted."""
+    keys = ("run", "killed", "survived", "equivalent", "incompetent")
+    return {"group": group["name"], **dict.fromkeys(keys, 0)}
+
+
 def collect(workdir: Path, config: dict) -> dict:
     """The results of every group's session: counts by module and the survivors."""
     from cosmic_ray.work_db import WorkDB
@@ -468,17 +474,7 @@ def collect(workdir: Path, config: dict) -> dict:
                     continue
                 (mutation,) = items[job_id].mutations
                 module = str(mutation.module_path)
-                row = modules.setdefault(
-                    module,
-                    {
-                        "group": group["name"],
-                        "run": 0,
-                        "killed": 0,
-                        "survived": 0,
-                        "equivalent": 0,
-                        "incompetent": 0,
-                    },
-                )
+                row = modules.setdefault(module, _empty_row(group))
                 line = _original_line(result.diff) or _source_line(
                     workdir / _slug(group["name"]) / "src" / module, mutation
                 )
@@ -509,17 +505,9 @@ def collect(workdir: Path, config: dict) -> dict:
                         "diff": result.diff,
                     }
                 )
-            for module in {str(i.mutations[0].module_path) for i in items.values()}:
+            for item in items.values():
                 modules.setdefault(
-                    module,
-                    {
-                        "group": group["name"],
-                        "run": 0,
-                        "killed": 0,
-                        "survived": 0,
-                        "equivalent": 0,
-                        "incompetent": 0,
-                    },
+                    str(item.mutations[0].module_path), _empty_row(group)
                 )
         finally:
             db.close()

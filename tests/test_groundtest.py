@@ -93,20 +93,24 @@ def _reference_ground_test(d, system="mortar", segments=None):
             return "time_limit", t, y
 
 
+def _rocket_ground_dict():
+    d = _ground_dict()
+    d["deployment"]["system"] = "rocket"
+    d["rocket"] = {
+        "total_impulse": 2500.0,
+        "thrust": 5000.0,
+        "specific_impulse": 200.0,
+        "mass_fraction": 0.5,
+        "drag_area": 0.01,
+        "wake_factor": 0.5,
+        "initial_rate": 0.0,
+    }
+    return d
+
+
 @pytest.mark.parametrize("system", ["mortar", "rocket"])
 def test_ground_test_matches_reference(system):
-    d = _ground_dict()
-    if system == "rocket":
-        d["deployment"]["system"] = "rocket"
-        d["rocket"] = {
-            "total_impulse": 2500.0,
-            "thrust": 5000.0,
-            "specific_impulse": 200.0,
-            "mass_fraction": 0.5,
-            "drag_area": 0.01,
-            "wake_factor": 0.5,
-            "initial_rate": 0.0,
-        }
+    d = _rocket_ground_dict() if system == "rocket" else _ground_dict()
     status, t_end, y_end = _reference_ground_test(d, system)
     result = dj.simulate_ground_test(dj.case_from_dict(d))
     assert dj.status_name(result.status) == status == "full_stretch"
@@ -164,21 +168,6 @@ def _reference_ground_minimum(d, segments):
         if refined.fun < best[0]:
             best = (float(refined.fun), float(refined.x))
     return best
-
-
-def _rocket_ground_dict():
-    d = _ground_dict()
-    d["deployment"]["system"] = "rocket"
-    d["rocket"] = {
-        "total_impulse": 2500.0,
-        "thrust": 5000.0,
-        "specific_impulse": 200.0,
-        "mass_fraction": 0.5,
-        "drag_area": 0.01,
-        "wake_factor": 0.5,
-        "initial_rate": 0.0,
-    }
-    return d
 
 
 @pytest.mark.parametrize("system", ["mortar", "rocket", "mortar stall"])
