@@ -10,6 +10,7 @@ import math
 import tomllib
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -218,6 +219,10 @@ def test_snatch_shortfall_numpy_and_jax_alike():
         np.asarray(snatch_shortfall(jnp.asarray(loads), 10000.0)), expected
     )
     assert snatch_shortfall(np.float64(np.nan), 5.0) == -5.0
+    # The counts stay in NumPy (no JAX computation for a NumPy input), the smoothed
+    # estimate in JAX.
+    assert isinstance(snatch_shortfall(loads, 10000.0), np.ndarray)
+    assert isinstance(snatch_shortfall(jnp.asarray(loads), 10000.0), jax.Array)
 
 
 # --------------------------------------------------------------------------------------
