@@ -2,32 +2,10 @@
 
 deployjax never imports this package; its command line finds the commands defined
 here (``minimum``, ``optimize``, ``trade``) through the ``deployjax.commands`` entry
-point.
+point. The public names are those of ``__init__.pyi``, loaded when first used
+(lazy_loader, as deployjax's).
 """
 
-from ._constraints import CONSTRAINTS as CONSTRAINTS
-from ._constraints import constraint_margins as constraint_margins
-from ._constraints import exact_margins as exact_margins
-from ._constraints import margins_from_result as margins_from_result
-from ._minimum import DESIGN_VARIABLES as DESIGN_VARIABLES
-from ._minimum import MinimumDesign as MinimumDesign
-from ._minimum import minimum_design as minimum_design
-from ._objective import objective as objective
-from ._objective import weight_breakdown as weight_breakdown
-from ._optimizer import TERMINATIONS as TERMINATIONS
-from ._optimizer import Iteration as Iteration
-from ._optimizer import OptimizedDesign as OptimizedDesign
-from ._optimizer import optimize_design as optimize_design
-from ._plot import plot_convergence as plot_convergence
-from ._plot import plot_designs as plot_designs
-from ._plot import plot_sweep as plot_sweep
-from ._plot import plot_weights as plot_weights
-from ._problem import ROBUST_CONSTRAINTS as ROBUST_CONSTRAINTS
-from ._problem import ChanceConstraint as ChanceConstraint
-from ._trade import SWEEPS as SWEEPS
-from ._trade import Sweep as Sweep
-from ._trade import TradeStudy as TradeStudy
-from ._trade import sweep as sweep
-from ._trade import trade_study as trade_study
-from ._variables import SYSTEM_VARIABLES as SYSTEM_VARIABLES
-from ._variables import design_variables as design_variables
+import lazy_loader
+
+__getattr__, __dir__, __all__ = lazy_loader.attach_stub(__name__, __file__)

@@ -14,20 +14,8 @@ from deployjax import SYSTEMS, Case, get_parameter, set_parameters
 from ._constraints import MARGIN_UNITS
 from ._optimizer import Iteration, OptimizedDesign, optimize_design
 from ._problem import DesignProblem
+from ._sweeps import SWEEPS
 from ._variables import design_variables
-
-#: The sweeps of ``deployjax trade --sweep``: name -> (axis label, default factors of
-#: the case's own value).
-SWEEPS: dict[str, tuple[str, tuple[float, ...]]] = {
-    "ballistic-coefficient": (
-        "vehicle ballistic coefficient m / (C_D A) (kg/m^2)",
-        (0.33, 0.5, 0.7, 1.0, 1.4, 2.0, 3.0),
-    ),
-    "deployment-time": (
-        "allowed deployment time max_deployment_time (s)",
-        (0.5, 0.7, 1.0, 1.4, 2.0, 3.0),
-    ),
-}
 
 
 def _systems(case: Case, systems: Sequence[str] | None) -> tuple[str, ...]:

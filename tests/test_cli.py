@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 from helpers import parameter_difference, run_deployjax, run_python
 
-from deployjax import default_case, set_parameter, simulate
+from deployjax import SYSTEMS, default_case, set_parameter, simulate
 from deployjax.internal import main
 
 SIMULATE_KEYS = {
@@ -38,24 +39,54 @@ SIMULATE_KEYS = {
 }
 
 
-@pytest.mark.parametrize(
-    "command",
-    [
-        [],
-        ["simulate"],
-        ["sensitivities"],
-        ["montecarlo"],
-        ["optimize"],
-        ["trade"],
-        ["minimum"],
-    ],
-)
+CASE_COMMANDS = [
+    "simulate",
+    "sensitivities",
+    "montecarlo",
+    "optimize",
+    "trade",
+    "minimum",
+]
+ALL_COMMANDS = [*CASE_COMMANDS, "flight-velocity", "ground-test", "fit"]
+
+
+@pytest.mark.parametrize("command", [[], *([c] for c in ALL_COMMANDS)])
 def test_help(run_cli, command):
     status, stdout, _ = run_cli(*command, "--help")
     assert status == 0
     assert "usage: deployjax" in stdout
-    if command:
+    if command in ([c] for c in CASE_COMMANDS):
         assert "--system" in stdout and "--json" in stdout
+        # The parser's own list of systems (plain strings, built without JAX) is
+        # the model's.
+        choices = re.search(r"--system \{([\w,]+)\}", stdout).group(1)
+        assert choices.split(",") == sorted(SYSTEMS)
+    # A description or epilog is printed as written, a help string %-formatted:
+    # "%%" where a "%" was meant slips through one and not the other.
+    assert "%%" not in stdout and "%(" not in stdout
+
+
+# What `deployjax ... --help` loads: the parser and nothing of JAX's, so that it
+# answers at once (0.4 s on the 2-core machine, against 3-4 s before; the figure is
+# benchmarks/first_answer.py's, not a timed test).
+_HELP_PROBE = """
+import runpy, sys
+sys.argv = ["deployjax", *sys.argv[1:]]
+try:
+    runpy.run_module("deployjax", run_name="__main__")
+except SystemExit as done:
+    assert done.code == 0, done.code
+heavy = ("jax", "jaxlib", "equinox", "diffrax", "optax", "numpy", "matplotlib")
+print(",".join(sorted({m.split(".")[0] for m in sys.modules} & set(heavy))))
+"""
+
+
+@pytest.mark.parametrize("command", [[], ["trade"], ["montecarlo"]])
+def test_help_loads_no_jax(command):
+    done = run_python("-c", _HELP_PROBE, *command, "--help")
+    assert done.returncode == 0, done.stderr[-3000:]
+    *_, loaded = done.stdout.splitlines()
+    assert loaded == ""
 
 
 def test_the_console_script_prints_help():

@@ -42,7 +42,7 @@ def test_api_reference_has_every_public_name(site):
     anchors = set(re.findall(r'id="([\w.]+)"', html))
     missing = []
     for package in ("deployjax", "optimize"):
-        init = (ROOT / package / "__init__.py").read_text(encoding="utf-8")
+        init = (ROOT / package / "__init__.pyi").read_text(encoding="utf-8")
         # The public names: `from ._module import name as name`.
         for name in re.findall(r"\b(\w+) as \1\b", init):
             if f"{package}.{name}" not in anchors:

@@ -2,7 +2,9 @@
 only what is documented (float64), never the compilation cache or equinox's
 configuration; and the two private hooks into JAX and equinox are guarded."""
 
+import importlib.metadata
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -54,6 +56,55 @@ def test_import_and_a_library_call_change_only_the_documented_float64(tmp_path):
     assert seen["call"]["cache"] is None
     assert seen["call"]["eqx"] == seen["before"]["eqx"]
     assert seen["call"]["stored"] == 0 and seen["call"]["cache_files"] == []
+
+
+_LATE_JAX_PROBE = r"""
+import json, os, sys
+import deployjax as dj, optimize
+loaded = sorted({m.split(".")[0] for m in sys.modules}
+                & {"jax", "jaxlib", "equinox", "diffrax", "numpy"})
+import jax.numpy as jnp
+first = str(jnp.asarray(0.1).dtype)  # an array made before any deployjax name is used
+print(json.dumps({"loaded": loaded, "env": os.environ.get("JAX_ENABLE_X64"),
+                  "dtype": first, "version": dj.__version__,
+                  "missing": [n for n in dj.__all__ + optimize.__all__
+                              if n not in dir(dj) + dir(optimize)],
+                  "all": len(dj.__all__) + len(optimize.__all__)}))
+"""
+
+
+def test_import_before_jax_loads_nothing_and_still_gives_float64(tmp_path):
+    # deployjax's names are loaded when first used: `import deployjax` (and
+    # optimize) loads no JAX, and an array the user makes with JAX imported after it
+    # is float64 all the same.
+    done = subprocess.run(
+        [sys.executable, "-c", _LATE_JAX_PROBE],
+        env={"PATH": "", "HOME": str(tmp_path)},
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    seen = json.loads(done.stdout)
+    assert seen["loaded"] == []
+    assert seen["env"] == "1" and seen["dtype"] == "float64"
+    assert seen["missing"] == [] and seen["all"] > 100
+    assert seen["version"] == importlib.metadata.version("deployjax")
+
+
+def test_every_public_name_loads():
+    # The stubs' list (what type checkers and the API reference read) is what the
+    # packages load: every name resolves to an object of the module it is listed
+    # under.
+    import deployjax
+    import optimize
+
+    for package in (deployjax, optimize):
+        for name in package.__all__:
+            assert getattr(package, name) is not None, f"{package.__name__}.{name}"
+        stub = (ROOT / package.__name__ / "__init__.pyi").read_text()
+        assert sorted(re.findall(r"\b(\w+) as \1\b", stub)) == sorted(package.__all__)
 
 
 def test_the_jax_cache_wrapper_is_checked_against_the_pinned_jax():

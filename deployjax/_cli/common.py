@@ -6,7 +6,9 @@ import os
 import sys
 from pathlib import Path
 
-from .._model.systems import SYSTEMS
+#: The extraction systems' names (deployjax.SYSTEMS' keys, checked by
+#: tests/test_cli.py): plain strings, so that the parser is built without JAX.
+SYSTEM_NAMES = ("drogue", "mortar", "rocket")
 
 _EXIT_BAD_INPUT = 2
 #: Exit status when the run exists but the asked-for answer does not (e.g.
@@ -227,7 +229,7 @@ def _add_case_arguments(sub) -> None:
     )
     sub.add_argument(
         "--system",
-        choices=sorted(SYSTEMS),
+        choices=SYSTEM_NAMES,
         help="run this extraction system instead of the case's deployment.system",
     )
     sub.add_argument("--json", action="store_true", help="print JSON on stdout")

@@ -91,7 +91,7 @@ def _add_montecarlo(commands) -> None:
             "Draw N samples of the case's [[dispersions]] (sample i depends only on "
             "the seed and i), simulate them in vmapped chunks sharded over the local "
             "devices, and report outcome counts, failure probabilities (slack lines, "
-            "stall, late full stretch) with 95 %% Wilson intervals, quantiles and the "
+            "stall, late full stretch) with 95 % Wilson intervals, quantiles and the "
             "worst samples. Without CASE: the built-in dispersed default case."
         ),
         epilog=(

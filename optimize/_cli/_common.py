@@ -4,7 +4,7 @@ design options, progress bars and JSON output."""
 import contextlib
 import sys
 
-from .._problem import MAX_DRAWS, MAX_VERIFICATION_SAMPLES
+from .._chance import MAX_DRAWS, MAX_VERIFICATION_SAMPLES
 
 
 def _probability(text: str) -> float:
@@ -23,7 +23,7 @@ def chance(args):
     """The ChanceConstraint of --failure-probability and its options, or None."""
     if args.failure_probability is None:
         return None
-    from .._problem import ChanceConstraint
+    from .._chance import ChanceConstraint
 
     return ChanceConstraint(
         args.failure_probability,

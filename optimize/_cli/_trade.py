@@ -129,7 +129,7 @@ def _write_report(directory: Path, study, sweeps, trade_json: str) -> None:
 
 def add_trade(commands, context) -> None:
     """The ``trade`` command."""
-    from .._trade import SWEEPS
+    from .._sweeps import SWEEPS
 
     trade = commands.add_parser(
         "trade",

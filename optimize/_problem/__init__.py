@@ -5,11 +5,11 @@ margins, with their Jacobians, in normalised design coordinates.
 deterministic margins of the simulation) and `RobustProblem` (a chance constraint
 under the case's dispersions) are its two final implementations."""
 
+from .._chance import MAX_DRAWS as MAX_DRAWS
+from .._chance import MAX_VERIFICATION_SAMPLES as MAX_VERIFICATION_SAMPLES
+from .._chance import ChanceConstraint as ChanceConstraint
+from .._chance import confirmable_estimate as confirmable_estimate
 from ._base import AbstractProblem as AbstractProblem
-from ._chance import MAX_DRAWS as MAX_DRAWS
-from ._chance import MAX_VERIFICATION_SAMPLES as MAX_VERIFICATION_SAMPLES
-from ._chance import ChanceConstraint as ChanceConstraint
-from ._chance import confirmable_estimate as confirmable_estimate
 from ._coordinates import DesignSpace as DesignSpace
 from ._coordinates import design_coordinates as design_coordinates
 from ._coordinates import design_values as design_values

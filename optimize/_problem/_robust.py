@@ -27,10 +27,10 @@ from deployjax import (
     stored_jit,
 )
 
+from .._chance import ChanceConstraint
 from .._constraints import reaction_load_margin
 from .._objective import objective
 from ._base import AbstractProblem, LastCall, nominal_summary
-from ._chance import ChanceConstraint
 from ._coordinates import DesignSpace, design_values
 
 #: The margins of the robust problem, in the order they are reported.
