@@ -41,7 +41,10 @@ def outputs_of(case: Case) -> tuple[str, ...]:
     return ("objective", *constraints_of(case))
 
 
-@stored_jit(name="optimize.margins")
+@stored_jit(
+    name="optimize.margins",
+    label="the constraint margins and their derivatives",
+)
 def _margins(values, direction, results, result_tangent, status, case, paths, names):
     """(objective and margins, their derivative along ``direction``) with the
     parameters ``paths`` set to ``values``, from the run's results ``names``

@@ -170,3 +170,26 @@ def without_type_checks() -> Iterator[None]:
         yield
     finally:
         jaxtyping.config.update("jaxtyping_disable", previous)
+
+
+#: The command line's notices on stderr while a program compiles (a cold cache).
+_COMPILE_NOTICE = re.compile(r"^deployjax: (compiling .*|.* compiled in [0-9.]+ s)$")
+
+
+def compile_notices(stderr: str) -> list[str]:
+    """The compile notices of a run's stderr, each without its time."""
+    return [
+        re.sub(r" [0-9.]+ s$", "", line)
+        for line in stderr.splitlines()
+        if _COMPILE_NOTICE.match(line)
+    ]
+
+
+def without_compile_notices(stderr: str) -> str:
+    """A run's stderr without its compile notices (what it says whatever the
+    cache holds)."""
+    return "".join(
+        line
+        for line in stderr.splitlines(keepends=True)
+        if not _COMPILE_NOTICE.match(line.rstrip("\n"))
+    )

@@ -9,7 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import parameter_difference, run_deployjax, run_python
+from helpers import (
+    compile_notices,
+    parameter_difference,
+    run_deployjax,
+    run_python,
+    without_compile_notices,
+)
 
 from deployjax import SYSTEMS, default_case, set_parameter, simulate
 from deployjax.internal import main
@@ -55,7 +61,9 @@ def test_help(run_cli, command):
     status, stdout, _ = run_cli(*command, "--help")
     assert status == 0
     assert "usage: deployjax" in stdout
-    if command in ([c] for c in CASE_COMMANDS):
+    if command == ["trade"]:  # every system, or a subset: no --system
+        assert "--systems LIST" in stdout and "--system " not in stdout
+    elif command in ([c] for c in CASE_COMMANDS):
         assert "--system" in stdout and "--json" in stdout
         # The parser's own list of systems (plain strings, built without JAX) is
         # the model's.
@@ -357,7 +365,8 @@ def test_ctrl_c_exits_130_with_one_line_and_no_partial_output(tmp_path):
     process.send_signal(signal.SIGINT)
     out, err = process.communicate(timeout=120)
     assert process.returncode == 130, err
-    assert err.strip() == "deployjax montecarlo: interrupted"
+    # (With a cold cache, the compile notice may come first.)
+    assert without_compile_notices(err).strip() == "deployjax montecarlo: interrupted"
     assert out == "" and list(tmp_path.iterdir()) == []
 
 
@@ -456,7 +465,16 @@ def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
         )
 
     first = simulate_json()
-    assert first.returncode == 0 and first.stderr == ""
+    # An empty cache: the program is compiled, and the user is told so (issue 32).
+    assert first.returncode == 0
+    assert compile_notices(first.stderr) == [
+        "deployjax: compiling the simulation (the first run with this structure of "
+        "case; kept for the next runs) ...",
+        "deployjax: the simulation compiled in",
+    ]
+    # A warm run loads it from the store and says nothing.
+    warm = simulate_json()
+    assert warm.returncode == 0 and warm.stderr == "" and warm.stdout == first.stdout
     entries = list(tmp_path.glob("*-cache"))
     assert entries
     for entry in entries:
@@ -467,7 +485,8 @@ def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
             stored.unlink()  # so that the run reads JAX's cache, not deployjax's
         run = simulate_json()
         assert run.returncode == 0 and run.stdout == first.stdout
-        stderrs.append(run.stderr)
+        assert len(compile_notices(run.stderr)) == 2  # traced again: said so
+        stderrs.append(without_compile_notices(run.stderr))
     assert stderrs[0].count("\n") == 1 and "warning: a damaged entry" in stderrs[0]
     assert stderrs[1] == ""
     assert all(entry.stat().st_size > 1000 for entry in tmp_path.glob("*-cache"))
@@ -544,6 +563,9 @@ def test_fuzz_every_value_option_with_bad_values(capsys):
         (["minimum", "--variable", "abc"], "--variable"),
         (["trade", "--sweep", "abc"], "--sweep"),
         (["simulate", "--system", "rockets"], "--system"),
+        (["trade", "--system", "drogue"], "unrecognized arguments: --system"),
+        (["trade", "--systems", "mortar,parachute"], "--systems: unknown system"),
+        (["trade", "--systems", "mortar,mortar"], "--systems: a system named twice"),
     ):
         try:
             status = main(args)

@@ -10,7 +10,7 @@ import json
 import os
 
 import pytest
-from helpers import run_deployjax
+from helpers import run_deployjax, without_compile_notices
 
 from deployjax import default_case_text
 from deployjax.internal import OutputError, check_outputs, plot_formats
@@ -79,7 +79,7 @@ def test_a_write_that_fails_after_the_work_keeps_the_result():
     done = run_deployjax("ground-test", "--json", "--csv", "/dev/full")
     assert done.returncode == 1, done.stderr
     assert json.loads(done.stdout)["status"] == "full_stretch"  # the result first
-    assert done.stderr.strip().splitlines() == [
+    assert without_compile_notices(done.stderr).strip().splitlines() == [
         "deployjax ground-test: error: --csv: could not write '/dev/full': "
         "No space left on device"
     ]

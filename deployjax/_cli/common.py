@@ -219,17 +219,34 @@ def _option_number(option: str, text: str, allow_zero: bool) -> float:
     return value
 
 
-def _add_case_arguments(sub) -> None:
-    """The arguments of every command that runs a case: CASE, --system, --json."""
+def system_list(text: str) -> tuple[str, ...]:
+    """An argparse type: a comma-separated list of extraction systems."""
+    import argparse
+
+    names = tuple(name.strip() for name in text.split(","))
+    unknown = [name for name in names if name not in SYSTEM_NAMES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown system {unknown[0]!r}; systems: {', '.join(SYSTEM_NAMES)}"
+        )
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"a system named twice in {text!r}")
+    return names
+
+
+def _add_case_arguments(sub, system: bool = True) -> None:
+    """The arguments of every command that runs a case: CASE, --system (unless
+    ``system`` is False: a command that runs every system), --json."""
     sub.add_argument(
         "case",
         nargs="?",
         metavar="CASE",
         help="TOML case file (default: the built-in default case)",
     )
-    sub.add_argument(
-        "--system",
-        choices=SYSTEM_NAMES,
-        help="run this extraction system instead of the case's deployment.system",
-    )
+    if system:
+        sub.add_argument(
+            "--system",
+            choices=SYSTEM_NAMES,
+            help="run this extraction system instead of the case's deployment.system",
+        )
     sub.add_argument("--json", action="store_true", help="print JSON on stdout")

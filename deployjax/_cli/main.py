@@ -15,6 +15,7 @@ from .common import (
     _write_outputs,
     integer_option,
     json_text,
+    system_list,
 )
 from .flight_velocity import _add_flight_velocity
 from .ground_test import _add_fit, _add_ground_test
@@ -53,7 +54,9 @@ def _parser() -> argparse.ArgumentParser:
 
 class PluginContext:
     """What a plugin's ``register(commands, context)`` gets from the command line:
-    ``add_case_arguments(parser)`` adds ``CASE``, ``--system`` and ``--json``;
+    ``add_case_arguments(parser, system=True)`` adds ``CASE``, ``--system`` (unless
+    ``system`` is False) and ``--json``; ``system_list`` is an argparse type for a
+    comma-separated list of systems;
     ``load_case(args)`` loads the case those name (a bad case exits 2);
     ``BadInput`` is the exception to raise for a one-line user error (exit 2);
     ``integer_option(low, high)`` is an argparse type for a bounded integer and
@@ -66,6 +69,7 @@ class PluginContext:
 
     def __init__(self, add_case_arguments):
         self.add_case_arguments = add_case_arguments
+        self.system_list = system_list
         self.load_case = _load
         self.BadInput = _BadInput
         self.integer_option = integer_option
@@ -188,11 +192,17 @@ def main(argv: list[str] | None = None) -> int:
             raise _BadInput(f"environment: {error}") from None
         _start_jax()
         from .._runtime.cache import enable_cache
+        from .._runtime.monitoring import add_compile_listener
+        from .feedback import compile_notice
 
         enable_cache()
-        with warnings.catch_warnings():
-            warnings.showwarning = _one_line_warning(args.command)
-            return args.func(args)
+        remove_listener = add_compile_listener(compile_notice)
+        try:
+            with warnings.catch_warnings():
+                warnings.showwarning = _one_line_warning(args.command)
+                return args.func(args)
+        finally:
+            remove_listener()
     except KeyboardInterrupt:  # Ctrl-C: one line; no output was left half written
         print(f"\n{command}: interrupted", file=sys.stderr)
         return _EXIT_INTERRUPTED

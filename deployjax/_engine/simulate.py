@@ -250,7 +250,11 @@ def simulate_case(
 
 
 #: Jitted, with the traced program kept on disk per case structure (`deployjax._runtime.store`).
-_simulate_jit = StoredFunction(simulate_case, name="deployjax.simulate")
+_simulate_jit = StoredFunction(
+    simulate_case,
+    name="deployjax.simulate",
+    label="the simulation",
+)
 
 
 def canonical_case(case: Case) -> Case:

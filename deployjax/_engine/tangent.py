@@ -54,7 +54,7 @@ def differentiable_outputs(case: Case) -> tuple[str, ...]:
     )
 
 
-@stored_jit(name="deployjax.result_tangent")
+@stored_jit(name="deployjax.result_tangent", label="the results' derivatives")
 def _result_tangent(values, direction, case: Case, paths: tuple[str, ...]):
     """(`differentiable_outputs`, their derivative along ``direction``, the run's
     status code) with the parameters ``paths`` set to ``values`` (forward mode)."""

@@ -1,8 +1,11 @@
-"""Counts of what the store did in this process (loaded, stored, traced), and the hits of JAX's persistent compilation cache in this thread."""
+"""Counts of what the store did in this process (loaded, stored, traced), its
+notices of the programs it compiles, and the hits of JAX's persistent compilation
+cache in this thread."""
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 import jax
 
@@ -20,6 +23,39 @@ def store_statistics() -> dict[str, int]:
 def _count(what: str) -> None:
     with _lock:
         _statistics[what] += 1
+
+
+#: Called as ``listener(label, seconds, kept)`` when a stored function starts
+#: tracing and compiling a program (``seconds`` None) and when the program is ready
+#: (``seconds``: how long it took); ``kept``: whether it is being stored for later
+#: processes. The command line prints them (a library call prints nothing).
+CompileListener = Callable[[str, "float | None", bool], None]
+_compile_listeners: list[CompileListener] = []
+
+
+def add_compile_listener(listener: CompileListener) -> Callable[[], None]:
+    """Call ``listener`` on each program the store compiles; returns the function
+    that removes it."""
+    with _lock:
+        _compile_listeners.append(listener)
+
+    def remove() -> None:
+        with _lock:
+            if listener in _compile_listeners:
+                _compile_listeners.remove(listener)
+
+    return remove
+
+
+def _announce(label: str, seconds: float | None, kept: bool) -> None:
+    """Tell the listeners; a listener's failure never fails the compilation."""
+    with _lock:
+        listeners = list(_compile_listeners)
+    for listener in listeners:
+        try:
+            listener(label, seconds, kept)
+        except Exception:
+            pass
 
 
 _compile_thread = threading.local()

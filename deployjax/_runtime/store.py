@@ -45,6 +45,7 @@ import hashlib
 import os
 import pickle
 import re
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -66,7 +67,7 @@ from .keys import (
     _stable_repr,
     compiler_options,
 )
-from .monitoring import _count, _persistent_cache_hits, store_statistics
+from .monitoring import _announce, _count, _persistent_cache_hits, store_statistics
 
 __all__ = ["BoundCalls", "StoredFunction", "store_statistics", "stored_jit"]
 #: A static part whose text holds a memory address differs in every process.
@@ -151,16 +152,20 @@ class StoredFunction:
     structure (module docstring). Call it as ``fn``. Its programs compile with
     ``compiler_options(cpu_options)`` (`compiler_options`); ``plain`` is the
     ``equinox.filter_jit`` it falls back to (with XLA's default options: inside
-    another transformation the outermost jit's options apply)."""
+    another transformation the outermost jit's options apply). ``label`` names the
+    program in the command line's notice while it compiles ("compiling the
+    simulation ..."); default: ``name``."""
 
     def __init__(
         self,
         fn: Callable,
         name: str | None = None,
         cpu_options: dict[str, Any] | None = None,
+        label: str | None = None,
     ):
         self.fn = fn
         self.name = name or f"{fn.__module__}.{fn.__qualname__}"
+        self.label = label or self.name
         self.cpu_options = cpu_options
         # Traced with equinox's checks as NaN: no host callback, so storable.
         self._traceable = checks_as_nan()(fn)
@@ -262,20 +267,25 @@ class StoredFunction:
                     program = self._load(directory, key)
             try:
                 if program is None:
+                    started = time.perf_counter()
+                    _announce(self.label, None, directory is not None)
                     lowered = self._lower(key, treedef, static, leaves)
                     if lowered is None or not lowered[2]:  # nothing will be stored
                         _unlock(lock)
                         lock = None
                     if lowered is None:
                         program = None
+                        _announce(self.label, time.perf_counter() - started, False)
                     elif background:
                         future = _background().submit(
-                            self._compile, directory, key, *lowered, lock=lock
+                            self._compile, directory, key, *lowered, lock, started
                         )
                         lock = None  # released by the compilation when it ends
                         program = _Pending(future)
                     else:
-                        program = self._compile(directory, key, *lowered)
+                        program = self._compile(
+                            directory, key, *lowered, started=started
+                        )
             finally:
                 _unlock(lock)
             self._programs[key] = program
@@ -335,15 +345,29 @@ class StoredFunction:
         storable = not _HOST_CALLBACK.search(text)
         return lowered, structure["skeleton"], storable, bool(_LAPACK.search(text))
 
-    def _compile(self, directory, key, lowered, skeleton, storable, lapack, lock=None):
+    def _compile(
+        self,
+        directory,
+        key,
+        lowered,
+        skeleton,
+        storable,
+        lapack,
+        lock=None,
+        started: float | None = None,
+    ):
         """Compile a lowered program and store it (when it can be); None if
-        compiling fails. ``lock`` (`_compile_lock`) is released at the end."""
+        compiling fails. ``lock`` (`_compile_lock`) is released at the end; the
+        listeners hear how long it took since ``started`` (`time.perf_counter`)."""
         try:
             return self._compile_and_store(
                 directory, key, lowered, skeleton, storable, lapack
             )
         finally:
             _unlock(lock)
+            if started is not None:
+                kept = directory is not None and storable
+                _announce(self.label, time.perf_counter() - started, kept)
 
     def _compile_and_store(self, directory, key, lowered, skeleton, storable, lapack):
         from jax.experimental.serialize_executable import serialize
@@ -370,8 +394,11 @@ def stored_jit(
     *,
     name: str | None = None,
     cpu_options: dict[str, Any] | None = None,
+    label: str | None = None,
 ):
     """Decorator: [`StoredFunction`][deployjax.StoredFunction] of ``fn``."""
     if fn is None:
-        return functools.partial(stored_jit, name=name, cpu_options=cpu_options)
-    return StoredFunction(fn, name, cpu_options)
+        return functools.partial(
+            stored_jit, name=name, cpu_options=cpu_options, label=label
+        )
+    return StoredFunction(fn, name, cpu_options, label)

@@ -34,7 +34,7 @@ def _draw(index, key, case, dispersions, lows, highs):
     return jnp.stack(values)
 
 
-@stored_jit(name="deployjax.draw_batch")
+@stored_jit(name="deployjax.draw_batch", label="the draws of the samples")
 def _draw_batch(indices, key_data, case, dispersions, lows, highs):
     key = jax.random.wrap_key_data(key_data)
     return jax.vmap(lambda i: _draw(i, key, case, dispersions, lows, highs))(indices)

@@ -69,7 +69,11 @@ def _smooth_total(x, paths, indices, weights, key, case, lows, highs, smoothing,
     return total
 
 
-@stored_jit(name="deployjax.smooth_chunk", cpu_options=XLA_DEFAULTS)
+@stored_jit(
+    name="deployjax.smooth_chunk",
+    cpu_options=XLA_DEFAULTS,
+    label="the smoothed failure probabilities",
+)
 def _smooth_chunk(
     x, paths, indices, weights, key_data, case, lows, highs, smoothing, modes
 ):

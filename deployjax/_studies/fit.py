@@ -167,7 +167,11 @@ def _weighted(data: _Data, weights, model_x, model_rate):
 # `CPU_COMPILER_OPTIONS`: with the classic emitters' other rounding,
 # Levenberg-Marquardt stops at values 3e-9 (relative) away, and a fit should give
 # the same numbers whatever compiles it faster.
-@stored_jit(name="deployjax.fit_solve", cpu_options=XLA_DEFAULTS)
+@stored_jit(
+    name="deployjax.fit_solve",
+    cpu_options=XLA_DEFAULTS,
+    label="the resistance fit",
+)
 def _solve(case, indices, data, start, weights, solver, max_steps):
     import optimistix as optx
 
@@ -182,7 +186,11 @@ def _solve(case, indices, data, start, weights, solver, max_steps):
     return solution.value, solution.result, solution.stats["num_steps"]
 
 
-@stored_jit(name="deployjax.fit_model", cpu_options=XLA_DEFAULTS)
+@stored_jit(
+    name="deployjax.fit_model",
+    cpu_options=XLA_DEFAULTS,
+    label="the fitted model's ground test",
+)
 def _evaluate(case, indices, data, physical, weights):
     """At ``physical`` (F_fr then K of the covered sections): the weighted residuals,
     their Jacobian (forward mode), and the model's x(t) and rate at the data's

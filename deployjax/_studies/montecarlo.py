@@ -30,7 +30,11 @@ from .statistics import MonteCarloResult
 # The batches compile with XLA's default options (its fusion emitters): the vmapped
 # code runs 30% faster with them than with the store's `CPU_COMPILER_OPTIONS`
 # (docs/performance.md).
-@stored_jit(name="deployjax.monte_carlo_chunk", cpu_options=XLA_DEFAULTS)
+@stored_jit(
+    name="deployjax.monte_carlo_chunk",
+    cpu_options=XLA_DEFAULTS,
+    label="the Monte-Carlo batch",
+)
 def _run_chunk(indices, key_data, case, dispersions, lows, highs):
     """One chunk's draws and results; ``key_data`` is the raw data of the run's
     random key (``jax.random.key_data``: a stored executable takes plain arrays)."""

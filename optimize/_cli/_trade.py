@@ -71,13 +71,18 @@ def _cmd_trade(args, context) -> int:
     case = load(args, context)
     from .._trade import prepare_trade, trade_study
 
+    for system in args.systems or ():
+        if getattr(case, system) is None:
+            raise context.BadInput(f"--systems: the case has no [{system}] table")
+
     with optimizing(args, context) as progress:
         if args.report and args.failure_probability is None:
             # The report's figures simulate every design with its time histories:
             # those programs are traced and compiled with the trade's own.
-            prepare_trade(case, designs=True)
+            prepare_trade(case, args.systems, designs=True)
         study = trade_study(
             case,
+            systems=args.systems,
             failure_probability=chance(args),
             max_iterations=args.max_iterations,
             callback=progress,
@@ -134,14 +139,24 @@ def add_trade(commands, context) -> None:
     trade = commands.add_parser(
         "trade",
         help="optimize every system and recommend one (the report's SELECTION)",
+        # No prefixes: "--system drogue" is refused, not taken for --systems.
+        allow_abbrev=False,
         description=(
-            "Trade study: every system the case has a table for is optimized as by "
-            "`deployjax optimize`; prints a table of design, weight breakdown, "
-            "reaction load, deployment time, minimum tension and margins, and "
-            "recommends the lightest feasible system with the reasons."
+            "Trade study: every system the case has a table for (or those of "
+            "--systems) is optimized as by `deployjax optimize`; prints a table of "
+            "design, weight breakdown, reaction load, deployment time, minimum "
+            "tension, opening load and margins, and recommends the lightest "
+            "feasible system with the reasons."
         ),
     )
-    context.add_case_arguments(trade)
+    context.add_case_arguments(trade, system=False)
+    trade.add_argument(
+        "--systems",
+        metavar="LIST",
+        type=context.system_list,
+        help="only these systems, comma-separated (e.g. mortar,rocket; default: "
+        "every system the case has a table for)",
+    )
     trade.add_argument(
         "--report",
         metavar="DIR",

@@ -23,7 +23,7 @@ def _lbfgs():
     return optax.scale_by_lbfgs(memory_size=8)
 
 
-@stored_jit(name="optimize.lbfgs_direction")
+@stored_jit(name="optimize.lbfgs_direction", label="the optimizer's step")
 def _lbfgs_direction(gradient, state, z):
     """The L-BFGS preconditioned gradient at z, and the updated memory."""
     return _lbfgs().update(gradient, state, z)

@@ -44,7 +44,7 @@ MAX_CORRECTIONS = 3
 _TINY = 1e-300
 
 
-@stored_jit(name="optimize.closed_form")
+@stored_jit(name="optimize.closed_form", label="the robust problem's closed form")
 def _closed_form(z, case, lows, highs, paths, log):
     """Objective, reaction-load margin, their gradients in z and d values / dz (no
     simulation: eq. (9) and the weight relations are closed form)."""
