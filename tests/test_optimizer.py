@@ -284,7 +284,9 @@ def test_unconverged_optimizer_says_so(default_dict, capsys):
     assert "PROVISIONAL" in text and "infeasible" not in text.lower()
     # --systems: a subset, the others not run.
     assert main(["trade", "--max-iterations", "1", "--systems", "rocket,drogue"]) == 0
-    assert main(["trade", "--json", "--max-iterations", "1", "--systems", "rocket"]) == 0
+    assert (
+        main(["trade", "--json", "--max-iterations", "1", "--systems", "rocket"]) == 0
+    )
     out = json.loads(capsys.readouterr().out.splitlines()[-1])
     assert list(out["systems"]) == ["rocket"]
 
