@@ -15,6 +15,7 @@ from ._constraints import MARGIN_UNITS
 from ._optimizer import Iteration, OptimizedDesign, optimize_design
 from ._problem import DesignProblem
 from ._sweeps import SWEEPS
+from ._table import margin_notes, margin_rows, parameter_label, text_table, wrapped
 from ._variables import design_variables
 
 
@@ -164,16 +165,17 @@ class TradeStudy:
         }
 
     def rows(self) -> list[tuple[str, list[str]]]:
-        """The table: (row label, one cell per system)."""
+        """The table: (row label with its unit, one cell per system)."""
         designs = list(self.designs.values())
+        parameters = dict.fromkeys(p for d in designs for p in d.design)
         rows = [
             (
-                "design",
-                [
-                    "; ".join(f"{p} = {v:.5g}" for p, v in d.design.items())
-                    for d in designs
-                ],
-            ),
+                parameter_label(p),
+                [f"{d.design[p]:.5g}" if p in d.design else "" for d in designs],
+            )
+            for p in parameters
+        ]
+        rows += [
             ("feasible", [_feasible_cell(d) for d in designs]),
             ("converged", ["yes" if d.converged else "NO" for d in designs]),
             ("total weight (N)", [f"{d.objective:.4g}" for d in designs]),
@@ -199,14 +201,7 @@ class TradeStudy:
             if any(load is not None for load in loads):
                 rows.append((label, ["" if v is None else f"{v:.4g}" for v in loads]))
         rows.append(("status", [d.status for d in designs]))
-        names = dict.fromkeys(c for d in designs for c in d.margins)
-        for c in names:
-            rows.append(
-                (
-                    f"margin {c}",
-                    [f"{d.margins[c]:+.4g}" if c in d.margins else "" for d in designs],
-                )
-            )
+        rows += margin_rows(designs)
         if any(d.robust is not None for d in designs):
             rows.append(
                 (
@@ -214,19 +209,14 @@ class TradeStudy:
                     [_verified(d) for d in designs],
                 )
             )
-        rows.append(("binding", [", ".join(d.active) or "-" for d in designs]))
         return rows
 
     def table(self) -> str:
-        """The table as aligned text."""
-        rows = [("", list(self.designs)), *self.rows()]
-        width = max(len(label) for label, _ in rows)
-        cells = [max(len(row[1][i]) for row in rows) for i in range(len(self.designs))]
-        return "\n".join(
-            f"{label:<{width}}  "
-            + "  ".join(f"{c:>{w}}" for c, w in zip(row, cells, strict=True))
-            for label, row in rows
-        )
+        """The table as aligned text (100 columns for the three systems), with the
+        footnotes of its margin rows."""
+        notes = margin_notes(list(self.designs.values()))
+        text = text_table(list(self.designs), self.rows())
+        return "\n".join([text, *map(wrapped, notes)])
 
     def markdown(self) -> str:
         """The table and the reasons as Markdown."""
@@ -237,6 +227,8 @@ class TradeStudy:
             f"| {label.strip()} | " + " | ".join(row) + " |"
             for label, row in self.rows()
         ]
+        notes = margin_notes(list(self.designs.values()))
+        lines += ["", *(n.replace("*", "\\*") for n in notes)] if notes else []
         lines += ["", "## Recommendation", ""] + [f"- {r}" for r in self.reasons]
         return "\n".join(lines) + "\n"
 

@@ -201,6 +201,23 @@ def test_sensitivities_table(capsys):
         if line.startswith("mortar.ejection_velocity")
     ]
     assert len(lines) == 1
+    # The normalized column is (p/|f|) df/dp, as the header says: the sign of the
+    # raw derivative beside it in every cell, and the value from the JSON's (issue
+    # 32: a negative output flipped it).
+    assert "normalized sensitivity (p/|f|) df/dp" in text
+    assert main(["sensitivities", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    cells = re.findall(r"([+-][0-9.]+) \[\s*([+-][0-9.e+-]+)\]", lines[0])
+    outputs = list(out["values"])
+    assert len(cells) == len(outputs)
+    velocity = float(default_case().system.ejection_velocity)
+    for name, (normalized, raw) in zip(outputs, cells, strict=True):
+        derivative = out["sensitivities"][name]["mortar.ejection_velocity"]
+        value = out["values"][name]
+        assert float(raw) == pytest.approx(derivative, rel=1e-4, abs=1e-12)
+        expected = velocity * derivative / abs(value) if value else 0.0
+        assert float(normalized) == pytest.approx(expected, rel=1e-3, abs=1e-4)
+        assert (float(normalized) >= 0) == (derivative >= 0) or abs(expected) < 1e-4
 
 
 BAD_CASES = {

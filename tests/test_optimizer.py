@@ -242,6 +242,21 @@ def test_trade_study_recommends_the_lightest_feasible(single_designs, default_di
         sum(v for k, v in breakdown.items() if k != "total")
     )
     assert weight_breakdown(study.designs["drogue"].case)["structure"] > 0
+    # The table (issue 32): systems as columns, a unit on every row, binding margins
+    # said as such, 100 columns.
+    rows = dict(study.rows())
+    assert rows["rocket.total_impulse (N s)"] == ["", "", f"{impulse:.5g}"]
+    assert (
+        rows["drogue.drag_area (m^2)"][1] == f"{drogue.design['drogue.drag_area']:.5g}"
+    )
+    assert rows["margin deployment_time (s)"][1] == "0 (binding)"
+    assert rows["margin min_tension (N)"][2] == "0 (binding)"  # the rocket's
+    assert rows["margin reaction_load (N)"][0].startswith("-")  # the mortar's
+    unitless = {"feasible", "converged", "status"}
+    assert all(label.endswith(")") for label in rows if label not in unitless)
+    text = study.table()
+    assert max(map(len, text.splitlines())) <= 100, text
+    assert "* full_stretch: the rate at full stretch" in text
 
 
 def test_converged_designs_say_so(single_designs, default_dict):
@@ -353,7 +368,12 @@ def test_trade_cli_json_and_report(capsys, tmp_path):
         "sweep_deployment-time.png",
     ):
         assert (report / name).stat().st_size > 100
-    assert "Recommendation" in (report / "trade.md").read_text()
+    markdown = (report / "trade.md").read_text()
+    assert "Recommendation" in markdown
+    # Every figure the report writes is in its page.
+    figures = sorted(p.name for p in report.glob("*.png"))
+    assert {f"convergence_{s}.png" for s in SYSTEMS} <= set(figures)
+    assert [f for f in figures if f"]({f})" not in markdown] == []
 
 
 def test_cli_bad_input_exits_2(capsys, tmp_path):

@@ -98,15 +98,17 @@ def sensitivities(case: Case) -> dict[str, dict[str, float]]:
 def normalized_sensitivities(
     case: Case, derivatives: dict[str, dict[str, float]], values: dict[str, float]
 ) -> dict[str, dict[str, float]]:
-    """(p / f) df/dp: the relative change of an output per relative change of a
-    parameter (dimensionless). Zero where the output or the parameter is zero."""
+    """(p / |f|) df/dp: the change of an output, in units of its own size, per
+    relative change of a parameter (dimensionless); = d ln f / d ln p where f > 0,
+    and with the sign of df/dp where f < 0 (e.g. a negative minimum tension). Zero
+    where the output or the parameter is zero."""
     normalized: dict[str, dict[str, float]] = {}
     for name, by_path in derivatives.items():
         f = values[name]
         normalized[name] = {}
         for path, dfdp in by_path.items():
             p = float(get_parameter(case, path))
-            normalized[name][path] = p * dfdp / f if f != 0.0 else 0.0
+            normalized[name][path] = p * dfdp / abs(f) if f != 0.0 else 0.0
     return normalized
 
 
@@ -159,7 +161,7 @@ class SensitivityReport:
 
     def text(self) -> str:
         """The report for a person: the values, then the normalized sensitivity
-        (p/f) df/dp of each parameter with the raw df/dp, largest first."""
+        (p/|f|) df/dp of each parameter with the raw df/dp, largest first."""
         case, values, derivatives = self.case, self.values, self.derivatives
         names = list(values)
         lines = [
@@ -177,7 +179,9 @@ class SensitivityReport:
             )
         normalized = normalized_sensitivities(case, derivatives, values)
         lines.append(
-            "normalized sensitivity (p/f) df/dp, largest first; raw df/dp in brackets"
+            "normalized sensitivity (p/|f|) df/dp of output f to parameter p (= d ln f "
+            "/ d ln p where f > 0; its sign is df/dp's), largest first; raw df/dp in "
+            "brackets"
         )
         paths = sorted(
             derivatives[names[0]],

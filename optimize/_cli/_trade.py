@@ -37,8 +37,10 @@ def _print_trade(case, study, sweeps) -> None:
     print(f"case: {case.name}\n")
     print(study.table())
     print()
+    from .._table import wrapped
+
     for reason in study.reasons:
-        print(reason)
+        print(wrapped(reason))
     for s in sweeps:
         print(f"\nsweep {s.name}: optimized weight (N) against {s.label}")
         systems = list(s.weights)
@@ -120,6 +122,9 @@ def _write_report(directory: Path, study, sweeps, trade_json: str) -> None:
     for s in sweeps:
         markdown += f"\n## Sweep: {s.name}\n\n![{s.name}](sweep_{s.name}.png)\n"
     markdown += "\n![designs](designs.png)\n\n![weights](weights.png)\n"
+    markdown += "\n## Convergence\n\n" + "".join(
+        f"![{system}](convergence_{system}.png)\n\n" for system in study.designs
+    )
     (directory / "trade.md").write_text(markdown)
     plot_designs(study, directory / "designs.png")
     plot_weights(study, directory / "weights.png")
