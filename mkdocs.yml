@@ -2,10 +2,11 @@ site_name: deployjax
 site_description: Differentiable design of parachute deployment systems (NASA TN D-5619) with JAX and diffrax
 docs_dir: docs
 strict: true
-# The griffe extension of the API reference and the hook (not pages).
+# The griffe extension of the API reference, the hook and the figures script (not pages).
 exclude_docs: |
   _griffe/
   _hooks/
+  _scripts/
 # The notebooks are pages read from notebooks/ (docs/_hooks/notebooks.py).
 hooks:
   - docs/_hooks/notebooks.py
@@ -20,12 +21,16 @@ validation:
 
 theme:
   name: material
-  # System fonts: the site loads nothing from the network (but MathJax on the
-  # notebook pages, below).
+  # System fonts: the site loads nothing from the network (MathJax is shipped with
+  # it, below; tests/test_docs.py checks every page).
   font: false
   features:
     - navigation.sections
     - content.code.copy
+
+# Code blocks wrap their long lines (docs/stylesheets/extra.css).
+extra_css:
+  - stylesheets/extra.css
 
 markdown_extensions:
   - tables
@@ -44,10 +49,12 @@ plugins:
       ignore_h1_titles: true
       # No .cache/ written into the checkout by every build.
       cache: false
-      # The notebooks' TeX, typeset in the browser (MathJax 2, what nbconvert's
-      # template configures): the one thing the site loads from the network, on
-      # the notebook pages only (offline, their TeX stays as written).
-      custom_mathjax_url: "https://cdnjs.cloudflare.com/ajax/libs/mathjax/2.7.7/latest.js?config=TeX-AMS_CHTML-full,Safe"
+      # The notebooks' TeX, typeset in the browser by MathJax 2 (what nbconvert's
+      # template configures), from the copy the site carries: jupyter-server-mathjax's
+      # (the docs extra), copied to assets/mathjax/ by docs/_hooks/notebooks.py, so
+      # that the pages render offline. Relative to a notebook's page
+      # (notebooks/<name>/index.html).
+      custom_mathjax_url: "../../assets/mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full,Safe"
   - autorefs
   - mkdocstrings:
       default_handler: python

@@ -79,40 +79,87 @@ def plot_convergence(design, path: str | Path | None = None):
 
 
 def plot_designs(study, path: str | Path | None = None):
-    """Line tension at the vehicle and deployment rate against time for each
-    system's optimized design (plain simulation), one colour per system."""
+    """Each system's optimized design against time, one colour per system: the line
+    tension at the vehicle through the deployment, with ``min_tension`` (top); the
+    line load from line stretch through the snatch and the canopy's inflation, with
+    ``max_snatch_load`` and ``max_opening_load`` where the case has them (middle);
+    the deployment rate, with ``max_deployment_time`` (bottom). Infeasible designs
+    are drawn dashed."""
     plt = _pyplot(path)
-    fig, axes = plt.subplots(
-        2, 1, sharex=True, figsize=(7.5, 6.5), layout="constrained"
-    )
-    for system, design in study.designs.items():
-        history = simulate(design.case).history(points_per_step=8)
+    fig, axes = plt.subplots(3, 1, figsize=(7.5, 9.0), layout="constrained")
+    loads = False
+    colours = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
+    for i, (system, design) in enumerate(study.designs.items()):
+        colour = colours[i % len(colours)]
+        result = simulate(design.case)
+        history = result.history(points_per_step=8)
+        style = {"color": colour, "ls": "-" if design.feasible else "--"}
         label = system + ("" if design.feasible else " (infeasible)")
-        axes[0].plot(history["t"], history["tension"], label=label)
-        axes[1].plot(history["t"], history["rate"], label=label)
-    first = next(iter(study.designs.values()))
+        axes[0].plot(history["t"], history["tension"], label=label, **style)
+        axes[2].plot(history["t"], history["rate"], label=label, **style)
+        loads |= _plot_line_loads(axes[1], result, history, label, style)
+    constraints = next(iter(study.designs.values())).case.constraints
     axes[0].axhline(
-        float(first.case.constraints.min_tension),
-        color="k",
-        ls=":",
-        lw=1,
-        label="min_tension",
+        float(constraints.min_tension), color="k", ls=":", lw=1, label="min_tension"
     )
-    axes[1].axvline(
-        float(first.case.constraints.max_deployment_time),
-        color="k",
-        ls=":",
-        lw=1,
-        label="max_deployment_time",
-    )
+    for limit, name in (
+        (constraints.max_snatch_load, "max_snatch_load"),
+        (constraints.max_opening_load, "max_opening_load"),
+    ):
+        if limit is not None and loads:
+            axes[1].axhline(float(limit), color="k", ls=":", lw=1, label=name)
+    for ax in (axes[0], axes[2]):
+        ax.axvline(
+            float(constraints.max_deployment_time),
+            color="k",
+            ls="--",
+            lw=0.8,
+            label="max_deployment_time",
+        )
     axes[0].set_ylabel("line tension at vehicle $T_V$ (N)")
-    axes[1].set_ylabel("deployment rate dx/dt (m/s)")
-    axes[1].set_xlabel("time (s)")
+    axes[0].set_title(f"optimized designs: {study.case_name}", fontsize=10)
+    if loads:
+        axes[1].set_ylabel("line load (N)")
+        axes[1].set_title(
+            "from line stretch: the snatch and the inflation "
+            "(squares: snatch loads; circles: opening loads)",
+            fontsize=9,
+        )
+    else:
+        axes[1].set_visible(False)
+    axes[2].set_ylabel("deployment rate dx/dt (m/s)")
     for ax in axes:
+        ax.set_xlabel("time (s)")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    axes[0].set_title(f"optimized designs: {study.case_name}")
+        ax.legend(fontsize=7, loc="best")
     return _save(fig, path)
+
+
+def _plot_line_loads(ax, result, history, label: str, style: dict) -> bool:
+    """One design's line load from line stretch (elastic lines) or full stretch on:
+    the deployment's T_V, the hold after full stretch and the inflation; the snatch
+    and opening loads marked. False when there is nothing after the deployment."""
+    snatch = result.snatch_history(points_per_step=8)
+    inflation = result.inflation_history(points_per_step=8)
+    if snatch is None and inflation is None and result.line_stretch_time is None:
+        return False
+    start = float(result.deployment_time)
+    if result.line_stretch_time is not None and np.isfinite(
+        float(result.line_stretch_time)
+    ):
+        start = min(start, float(result.line_stretch_time))
+    shown = history["t"] >= start - 0.02
+    ax.plot(history["t"][shown], history["tension"][shown], label=label, **style)
+    for part in (snatch, inflation):
+        if part is not None:
+            ax.plot(part["t"], part["tension"], **style)
+    for load, when, marker in (
+        (result.snatch_load, result.snatch_time, "s"),
+        (result.opening_load, result.opening_time, "o"),
+    ):
+        if load is not None and when is not None and np.isfinite(float(load)):
+            ax.plot([float(when)], [float(load)], marker, color=style["color"], ms=5)
+    return True
 
 
 def plot_weights(study, path: str | Path | None = None):

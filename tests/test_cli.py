@@ -15,9 +15,18 @@ from helpers import (
     run_deployjax,
     run_python,
     without_compile_notices,
+    without_inflation,
 )
 
-from deployjax import SYSTEMS, default_case, set_parameter, simulate
+from deployjax import (
+    SYSTEMS,
+    case_from_dict,
+    case_to_dict,
+    default_case,
+    dumps_case,
+    set_parameter,
+    simulate,
+)
 from deployjax.internal import main
 
 SIMULATE_KEYS = {
@@ -476,9 +485,17 @@ def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
     # Issue 13, class 10: JAX warns about an entry it cannot read and never writes
     # over it, so the warning came back in every later run. Now: one warning (one
     # line), then the rebuilt entry is read silently.
+    # The default case without [inflation]: the cache's mechanics, at half the
+    # compile.
+    case = tmp_path / "case.toml"
+    case.write_text(
+        dumps_case(case_from_dict(without_inflation(case_to_dict(default_case()))))
+    )
+    cache = tmp_path / "cache"
+
     def simulate_json():
         return run_deployjax(
-            "simulate", "--json", env={"DEPLOYJAX_CACHE_DIR": str(tmp_path)}
+            "simulate", case, "--json", env={"DEPLOYJAX_CACHE_DIR": str(cache)}
         )
 
     first = simulate_json()
@@ -492,13 +509,13 @@ def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
     # A warm run loads it from the store and says nothing.
     warm = simulate_json()
     assert warm.returncode == 0 and warm.stderr == "" and warm.stdout == first.stdout
-    entries = list(tmp_path.glob("*-cache"))
+    entries = list(cache.glob("*-cache"))
     assert entries
     for entry in entries:
         entry.write_bytes(b"damaged")
     stderrs = []
     for _ in range(2):
-        for stored in (tmp_path / "exported").glob("*"):
+        for stored in (cache / "exported").glob("*"):
             stored.unlink()  # so that the run reads JAX's cache, not deployjax's
         run = simulate_json()
         assert run.returncode == 0 and run.stdout == first.stdout
@@ -506,7 +523,7 @@ def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
         stderrs.append(without_compile_notices(run.stderr))
     assert stderrs[0].count("\n") == 1 and "warning: a damaged entry" in stderrs[0]
     assert stderrs[1] == ""
-    assert all(entry.stat().st_size > 1000 for entry in tmp_path.glob("*-cache"))
+    assert all(entry.stat().st_size > 1000 for entry in cache.glob("*-cache"))
 
 
 #: Valid values of flight-velocity's required options (each replaced in turn).

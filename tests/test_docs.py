@@ -4,6 +4,8 @@ notebooks are pages with their figures, and the README's links into ``docs/`` na
 files that exist."""
 
 import re
+from pathlib import Path
+from urllib.parse import unquote, urlsplit
 
 import pytest
 from helpers import ROOT, run_python
@@ -56,3 +58,72 @@ def test_readme_links_into_docs_exist():
     assert links, "the README links into docs/"
     missing = sorted({link for link in links if not (ROOT / link).is_file()})
     assert not missing, f"README links to missing files: {missing}"
+
+
+def _pages(site: Path) -> dict[Path, str]:
+    return {page: page.read_text(encoding="utf-8") for page in site.rglob("*.html")}
+
+
+#: A script, stylesheet, image or frame a page loads: (tag, URL).
+_LOADED = re.compile(r'<(script|link|img|iframe)\b[^>]*?\b(?:src|href)="([^"]+)"')
+
+
+def test_the_site_loads_nothing_from_the_network(site):
+    # Offline (an air-gapped machine), every page renders as online: no script,
+    # style sheet, font or image from another host. The notebooks' MathJax is the
+    # copy the site carries.
+    external = [
+        (str(page.relative_to(site)), tag, url)
+        for page, text in _pages(site).items()
+        for tag, url in _LOADED.findall(text)
+        if re.match(r"(https?:)?//", url)
+    ]
+    assert external == []
+    for page, text in _pages(site).items():
+        if page.parts[-3] == "notebooks":
+            (mathjax,) = re.findall(r'<script src="([^"]*MathJax\.js)[?"]', text)
+            assert (page.parent / mathjax).resolve().is_file(), page
+
+
+def test_every_internal_anchor_exists(site):
+    # mkdocs's own check covers the links written in docs/; this one covers the
+    # built pages as they are, the notebooks' tables of contents included.
+    pages = _pages(site)
+    ids = {
+        page.resolve(): set(re.findall(r'\bid="([^"]+)"', text))
+        for page, text in pages.items()
+    }
+    dead = []
+    for page, text in pages.items():
+        for url in re.findall(r'<a\b[^>]*?\bhref="([^"]+)"', text):
+            parts = urlsplit(url)
+            if parts.scheme or parts.netloc or not parts.fragment:
+                continue
+            target = page.parent / unquote(parts.path) if parts.path else page
+            if target.is_dir():
+                target = target / "index.html"
+            target = target.resolve()
+            if target in ids and unquote(parts.fragment) not in ids[target]:
+                dead.append(f"{page.relative_to(site)}: {url}")
+            elif target not in ids and target.suffix == ".html":
+                dead.append(f"{page.relative_to(site)}: {url} (no page)")
+    assert dead == []
+
+
+@pytest.mark.parametrize(
+    "page,figure",
+    [
+        ("design", "trade-designs.png"),
+        ("design", "trade-weights.png"),
+        ("flight-test", "pepp-flight.png"),
+        ("uncertainty", "failure-probability.png"),
+        ("model", "opening-loads.png"),
+    ],
+)
+def test_the_pages_show_their_figures(site, page, figure):
+    # The figures docs/_scripts/figures.py (and studies/opening_loads.py) make, in
+    # the pages that discuss them, as files of the site.
+    html = (site / page / "index.html").read_text(encoding="utf-8")
+    (source,) = re.findall(rf'<img [^>]*src="([^"]*{re.escape(figure)})"', html)
+    path = (site / page / source).resolve()
+    assert path.is_file() and path.stat().st_size > 20_000, path

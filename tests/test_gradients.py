@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import parameter_difference
+from helpers import parameter_difference, without_inflation
 
 from deployjax import (
     canonical_case,
@@ -68,7 +68,8 @@ def _descending_us1976(d):
     return d
 
 
-_DEFAULT = default_case()
+# The default case without [inflation] (its derivatives are test_inflation.py's).
+_DEFAULT = case_from_dict(without_inflation(case_to_dict(default_case())))
 #: Every path deployjax reports a derivative for, for each system (the default rocket
 #: burns out at 0.5 s, mid-way through the lines: its impulse and thrust move
 #: burnout), and the mortar descending through the U.S. 1976 atmosphere.
@@ -188,7 +189,10 @@ def cases():
 
     out = {}
     for name in PARAMETERS:
-        d = _with_hold(tomllib.loads(DEFAULT_CASE.read_text()), name)
+        # The deployment's outputs (the opening load's derivatives are
+        # test_inflation.py's): without [inflation], whose tangent would double the
+        # programs' compile time.
+        d = _with_hold(without_inflation(tomllib.loads(DEFAULT_CASE.read_text())), name)
         if name.endswith("-us1976"):
             d = _descending_us1976(d)
         case = _tight(d, name.split("-")[0])

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import parameter_difference
+from helpers import parameter_difference, without_inflation
 from reference import reference_simulate
 
 import deployjax
@@ -86,6 +86,13 @@ def _assert_matches_reference(d, system=None):
     scale = max(abs(ref["min_tension"]), 1.0)
     assert abs(float(result.min_tension) - ref["min_tension"]) < 1e-6 * scale
     return result, ref
+
+
+@pytest.fixture
+def default_dict(default_dict):
+    """The default case without ``[inflation]``: this module checks the deployment
+    to full stretch against the references (the opening is test_inflation.py's)."""
+    return without_inflation(default_dict)
 
 
 @pytest.mark.parametrize("system", SYSTEMS)

@@ -125,8 +125,11 @@ if sys.argv[1].startswith("small"):  # a small stored program: the store's mecha
         print("ready", flush=True)
     value = float(small(jnp.arange(4.0))["y"][-1])
     print(json.dumps({"statistics": dj.store_statistics(), "value": value}))
-else:
-    result = dj.simulate(dj.default_case(system=sys.argv[1]))
+else:  # the default case's deployment (its [inflation] left out: half the compile)
+    data = dj.case_to_dict(dj.default_case(system=sys.argv[1]))
+    data.pop("inflation")
+    data["constraints"].pop("max_opening_load")
+    result = dj.simulate(dj.case_from_dict(data))
     print(json.dumps({"statistics": dj.store_statistics(),
                       "deployment_time": float(result.deployment_time),
                       "status": dj.status_name(result.status)}))

@@ -68,6 +68,19 @@ def plot_deployment(
     _mark_events(axes, history, case, ends, end_time)
     tension_axis = axes[2]
     tension_axis.axhline(float(case.constraints.min_tension), color="k", lw=0.8)
+    # Slack lines: where T_V is below the required tension, shaded.
+    slack = history["tension"] < float(case.constraints.min_tension)
+    if slack.any() and len(t) > 1:
+        tension_axis.fill_between(
+            t,
+            0,
+            1,
+            where=slack,
+            transform=tension_axis.get_xaxis_transform(),
+            color="tab:red",
+            alpha=0.12,
+            label="slack: $T_V$ below min_tension",
+        )
     tension_axis.plot(
         [float(result.min_tension_time)],
         [float(result.min_tension)],
@@ -84,15 +97,49 @@ def plot_deployment(
         fontsize=9,
         va="bottom",
         ha="right",
+        bbox=_LABEL_BOX,
     )
     axes[-1].set_xlabel("Time t (s)")
     for ax in axes[:-1]:
         ax.tick_params(labelbottom=False)
-    fig.suptitle(title or f"{case.name} - {case.deployment.system}", fontsize=11)
+    fig.suptitle(
+        title or f"{case.name} - {case.deployment.system}\n{_verdict(result, case)}",
+        fontsize=11,
+    )
     if path is not None:
         fig.savefig(path, dpi=130)
         plt.close(fig)
     return fig
+
+
+#: A label's background: the event lines it sits on do not strike through it.
+_LABEL_BOX = {"facecolor": "white", "edgecolor": "none", "alpha": 0.85, "pad": 1.0}
+
+
+def _verdict(result: DeploymentResult, case: Case) -> str:
+    """Whether the run meets the case's constraints on it (full stretch, the
+    minimum tension, the deployment time, the snatch and opening loads), and which
+    it fails: for the figure's title."""
+    limits = case.constraints
+    failed = []
+    status = status_name(result.status)
+    if status != "full_stretch":
+        failed.append(f"ended by {status}")
+    if float(result.min_tension) < float(limits.min_tension):
+        failed.append(f"slack lines (min T_V {float(result.min_tension):.4g} N)")
+    if limits.max_deployment_time is not None and float(result.deployment_time) > float(
+        limits.max_deployment_time
+    ):
+        failed.append("late")
+    for name, value, limit in (
+        ("snatch load", result.snatch_load, limits.max_snatch_load),
+        ("opening load", result.opening_load, limits.max_opening_load),
+    ):
+        if value is not None and limit is not None and float(value) > float(limit):
+            failed.append(f"{name} {float(value):.4g} N > {float(limit):.4g} N")
+    if not failed:
+        return "meets its constraints"
+    return "FAILS its constraints: " + "; ".join(failed)
 
 
 def _mark_events(axes, history, case: Case, ends, end_time: float) -> None:
@@ -109,6 +156,7 @@ def _mark_events(axes, history, case: Case, ends, end_time: float) -> None:
             textcoords="offset points",
             fontsize=8,
             color="0.4",
+            bbox=_LABEL_BOX,
         )
         # Section jumps in time: where x reaches the section's end.
         if i < len(ends) - 1:

@@ -283,8 +283,15 @@ class StoredFunction:
                         lock = None  # released by the compilation when it ends
                         program = _Pending(future)
                     else:
+                        traced, skeleton, storable, lapack = lowered
                         program = self._compile(
-                            directory, key, *lowered, started=started
+                            directory,
+                            key,
+                            traced,
+                            skeleton,
+                            storable,
+                            lapack,
+                            started=started,
                         )
             finally:
                 _unlock(lock)

@@ -4,9 +4,12 @@ mkdocs-jupyter renders the notebooks that are among the site's files, and those 
 read from ``docs/``; this hook adds ``notebooks/*.ipynb`` from where they are kept
 (no copy, no symlink) as ``notebooks/<name>.ipynb``, before mkdocs-jupyter turns them
 into pages. The pages show the committed outputs (``execute: false``): building the
-site runs no kernel and needs no JAX.
+site runs no kernel and needs no JAX. Their TeX is typeset by the MathJax the site
+carries (``assets/mathjax/``, copied after the build from jupyter-server-mathjax, a
+package of the docs extra), never fetched from the network.
 """
 
+import shutil
 from pathlib import Path
 
 from mkdocs.plugins import event_priority
@@ -29,3 +32,16 @@ def on_files(files, config):
             )
         )
     return files
+
+
+#: Where the site carries MathJax (mkdocs.yml's custom_mathjax_url points here).
+MATHJAX_DIR = "assets/mathjax"
+
+
+def on_post_build(config):
+    # MathJax 2.7 as Jupyter ships it (MathJax.js, its TeX input, HTML-CSS and SVG
+    # outputs, fonts, the Safe extension), about 12 MB.
+    import jupyter_server_mathjax
+
+    source = Path(jupyter_server_mathjax.__file__).parent / "static"
+    shutil.copytree(source, Path(config.site_dir) / MATHJAX_DIR, dirs_exist_ok=True)
