@@ -70,12 +70,14 @@ def runner():
     return _run("run.py", "--quick", timeout=1800)
 
 
+@pytest.mark.slow  # `pytest -m slow`, run by CI
 def test_runner_exits_cleanly(runner):
     assert runner.returncode == 0, _report(runner)
     assert "deployjax benchmarks (--quick)" in runner.stdout
     assert "no results written" in runner.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("section", SECTION_FIGURES)
 def test_runner_section(runner, section):
     assert f"{section} failed" not in runner.stderr, _report(runner)
@@ -91,6 +93,7 @@ def test_section_alone():
     assert "cold_start" not in done.stderr
 
 
+@pytest.mark.slow  # `pytest -m slow`, run by CI
 def test_first_answer():
     done = _run("first_answer.py", "--quick", timeout=900)
     assert done.returncode == 0, _report(done)

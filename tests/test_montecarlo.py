@@ -118,6 +118,7 @@ def test_running_minimum_equals_the_minimum_over_the_saved_steps(dispersed, run1
         np.testing.assert_allclose(run16.min_tension[i], dense.min(), rtol=1e-6)
 
 
+@pytest.mark.slow  # processes of their own: `pytest -m slow`, run by CI
 def test_four_devices_give_the_same_results(run16, tmp_path):
     script = f"""
 import json, jax, numpy as np, deployjax as dj
@@ -358,6 +359,7 @@ def test_montecarlo_cli_bad_input_exits_2(capsys):
     assert "argument -n: must be in [1, " in capsys.readouterr().err
 
 
+@pytest.mark.slow  # processes of their own: `pytest -m slow`, run by CI
 def test_two_processes_give_the_same_results(run16, tmp_path, capsys):
     # `--processes 2` runs a jax.distributed job of 2 processes on localhost (gloo
     # collectives on CPU), each pinned to its share of the CPUs (DEPLOYJAX_CPUS):

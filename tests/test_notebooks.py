@@ -173,6 +173,7 @@ assert float(results["mortar"].min_tension) < 0  # the default 38 m/s is too slo
     return checks[name]
 
 
+@pytest.mark.slow  # four minutes on 2 cores: `pytest -m slow`, run by CI
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_executes(path: Path, kernel_name: str):
     notebook = nbformat.read(path, as_version=4)

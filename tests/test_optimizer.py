@@ -299,11 +299,19 @@ def test_unconverged_optimizer_says_so(default_dict, capsys):
     assert "PROVISIONAL" in text and "infeasible" not in text.lower()
     # --systems: a subset, the others not run.
     assert main(["trade", "--max-iterations", "1", "--systems", "rocket,drogue"]) == 0
-    assert (
-        main(["trade", "--json", "--max-iterations", "1", "--systems", "rocket"]) == 0
-    )
-    out = json.loads(capsys.readouterr().out.splitlines()[-1])
+    capsys.readouterr()
+    rocket = ["--max-iterations", "1", "--systems", "rocket"]
+    assert main(["trade", "--json", *rocket]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out.splitlines()[-1])
     assert list(out["systems"]) == ["rocket"]
+    # stderr is not a terminal here: plain lines instead of progress bars.
+    weight = out["systems"]["rocket"]["objective"]
+    lines = [line for line in captured.err.splitlines() if "compil" not in line]
+    assert lines[:2] == [
+        "deployjax: optimizing rocket ...",
+        f"deployjax: rocket: 1 iterations, weight {weight:.4g} N",
+    ], captured.err
 
 
 def test_optimize_cli_json(capsys, tmp_path):

@@ -12,7 +12,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from helpers import ROOT, run_python
+from helpers import ROOT, run_python, without_inflation
 
 import deployjax as dj
 from deployjax import canonical_case
@@ -42,8 +42,10 @@ def _same_jit(function):
 
 
 def test_stored_results_equal_the_plain_jit():
-    # The rocket: the most segments (burnout) and the most parameters.
-    case = canonical_case(dj.default_case(system="rocket"))
+    # The rocket: the most segments (burnout) and the most parameters (its
+    # [inflation] left out: the store's mechanics at half the compile).
+    data = without_inflation(dj.case_to_dict(dj.default_case(system="rocket")))
+    case = canonical_case(dj.case_from_dict(data))
     stored = _simulate_jit(case, save_series=True)
     plain = _same_jit(_simulate_jit)(case, save_series=True)
     assert _leaves_equal(stored, plain)

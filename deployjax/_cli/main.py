@@ -65,7 +65,9 @@ class PluginContext:
     options before the work (a problem exits 2) and ``write_outputs(command,
     writers)`` writes them after the result is printed (a failure is one line and
     exit 1); ``json_text(document, indent=None, warn=True)`` is a result as strict JSON
-    (non-finite numbers null, listed under ``"non_finite"`` with the reason)."""
+    (non-finite numbers null, listed under ``"non_finite"`` with the reason);
+    ``say(text)`` writes one "deployjax: ..." line on stderr (above any progress
+    bar)."""
 
     def __init__(self, add_case_arguments):
         self.add_case_arguments = add_case_arguments
@@ -77,6 +79,9 @@ class PluginContext:
         self.check_outputs = _check_outputs
         self.write_outputs = _write_outputs
         self.json_text = json_text
+        from .feedback import say
+
+        self.say = say
 
 
 def _add_plugin_commands(commands, add_case_arguments) -> None:

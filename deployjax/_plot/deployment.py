@@ -68,19 +68,7 @@ def plot_deployment(
     _mark_events(axes, history, case, ends, end_time)
     tension_axis = axes[2]
     tension_axis.axhline(float(case.constraints.min_tension), color="k", lw=0.8)
-    # Slack lines: where T_V is below the required tension, shaded.
-    slack = history["tension"] < float(case.constraints.min_tension)
-    if slack.any() and len(t) > 1:
-        tension_axis.fill_between(
-            t,
-            0,
-            1,
-            where=slack,
-            transform=tension_axis.get_xaxis_transform(),
-            color="tab:red",
-            alpha=0.12,
-            label="slack: $T_V$ below min_tension",
-        )
+    _shade_slack(tension_axis, history, case)
     tension_axis.plot(
         [float(result.min_tension_time)],
         [float(result.min_tension)],
@@ -110,6 +98,23 @@ def plot_deployment(
         fig.savefig(path, dpi=130)
         plt.close(fig)
     return fig
+
+
+def _shade_slack(ax, history, case: Case) -> None:
+    """Where the lines are slack (T_V below ``constraints.min_tension``), shaded."""
+    t = history["t"]
+    slack = history["tension"] < float(case.constraints.min_tension)
+    if slack.any() and len(t) > 1:
+        ax.fill_between(
+            t,
+            0,
+            1,
+            where=slack,
+            transform=ax.get_xaxis_transform(),
+            color="tab:red",
+            alpha=0.12,
+            label="slack: $T_V$ below min_tension",
+        )
 
 
 #: A label's background: the event lines it sits on do not strike through it.

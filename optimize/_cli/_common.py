@@ -56,13 +56,37 @@ def bar(description: str, unit: str, total: int | None = None):
 
 
 class Progress:
-    """tqdm progress bars on stderr (off when stderr is not a terminal)."""
+    """tqdm progress bars on stderr; when stderr is not a terminal (a log file, a
+    pipe), plain lines instead through ``say``: one when a system's optimization
+    starts, one when it ends, with its iterations and weight."""
 
-    def __init__(self, total: int):
+    def __init__(self, total: int, say=None):
         self.total = total
         self.bars: dict = {}
+        self.say = say if say is not None and not sys.stderr.isatty() else None
+        self.current: list = []  # [system, iterations, last iteration]
+
+    def _line(self, system: str, iteration) -> None:
+        if not self.current or self.current[0] != system:
+            self._finish()
+            assert self.say is not None
+            self.say(f"optimizing {system} ...")
+            self.current = [system, 0, None]
+        self.current[1] += 1
+        self.current[2] = iteration
+
+    def _finish(self) -> None:
+        if self.current and self.say is not None:
+            system, iterations, last = self.current
+            self.say(
+                f"{system}: {iterations} iterations, weight {last.objective:.4g} N"
+            )
+        self.current = []
 
     def __call__(self, system: str, iteration) -> None:
+        if self.say is not None:
+            self._line(system, iteration)
+            return
         if system not in self.bars:
             self.bars[system] = bar(f"optimizing {system}", "it", self.total)
         progress = self.bars[system]
@@ -76,6 +100,10 @@ class Progress:
     def verification(self, system: str, done: int, total: int) -> None:
         """A robust design's verifying Monte-Carlo run: samples done of total (a
         new bar for each run)."""
+        if self.say is not None:
+            if done == total:
+                self.say(f"verified {system}: {total} samples")
+            return
         key = f"verify {system}"
         progress = self.bars.get(key)
         if progress is None or progress.total != total or done < progress.n:
@@ -86,6 +114,7 @@ class Progress:
         progress.update(done - progress.n)
 
     def close(self) -> None:
+        self._finish()
         for progress in self.bars.values():
             progress.close()
 
@@ -94,7 +123,7 @@ class Progress:
 def optimizing(args, context):
     """`Progress` bars for the optimizations of a command (closed at the end); a
     ``ValueError`` of the work is bad input (exit status 2)."""
-    progress = Progress(args.max_iterations)
+    progress = Progress(args.max_iterations, getattr(context, "say", None))
     try:
         yield progress
     except ValueError as error:

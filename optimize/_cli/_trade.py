@@ -94,15 +94,14 @@ def _cmd_trade(args, context) -> int:
     out = study.to_json()
     if sweeps:
         out["sweeps"] = {s.name: s.to_json() for s in sweeps}
-    writers = [
-        (
-            "--report",
-            args.report,
-            lambda path: _write_report(
-                Path(path), study, sweeps, context.json_text(out, indent=2, warn=False)
-            ),
+
+    def report(path) -> None:
+        context.say(f"writing the report's figures into {path} ...")
+        _write_report(
+            Path(path), study, sweeps, context.json_text(out, indent=2, warn=False)
         )
-    ]
+
+    writers = [("--report", args.report, report)]
     if args.json:
         return print_json(out, args, context, writers)
     _print_trade(case, study, sweeps)
