@@ -271,10 +271,16 @@ def test_missing_file_and_bad_options_exit_2(tmp_path):
     assert "Traceback" not in done.stderr
 
 
-def _case_file(tmp_path, *replacements) -> str:
+def _case_file(tmp_path, *replacements, inflation: bool = True) -> str:
+    """The default case file with ``replacements``; without its ``[inflation]``
+    table (and the limit on it) when ``inflation`` is False."""
     from deployjax import default_case_text
 
     text = default_case_text()
+    if not inflation:
+        start = text.index("\n[inflation]") + 1
+        text = text[:start] + text[text.index("\n[", start) + 1 :]
+        text = re.sub(r"max_opening_load = .*\n( +#.*\n)?", "", text)
     for old, new in replacements:
         assert old in text
         text = text.replace(old, new, 1)
@@ -296,7 +302,9 @@ ENDED_AT_START = {
 
 @pytest.mark.parametrize("status", sorted(ENDED_AT_START))
 def test_runs_that_end_at_the_start_are_results(tmp_path, run_cli, status):
-    path = _case_file(tmp_path, *ENDED_AT_START[status])
+    # Without [inflation] (a run that never moves has none; test_inflation.py and
+    # test_margins.py check the opening's results of runs that stop short).
+    path = _case_file(tmp_path, *ENDED_AT_START[status], inflation=False)
     case_before = open(path).read()
     code, stdout, stderr = run_cli(
         "simulate", path, "--json", "--plot", tmp_path / "r.png"
@@ -367,6 +375,7 @@ def test_bad_numeric_options_exit_2(run_cli, command, message):
     assert stdout == ""
 
 
+@pytest.mark.slow  # processes of their own: `pytest -m slow`, run by CI
 def test_ctrl_c_exits_130_with_one_line_and_no_partial_output(tmp_path):
     # Issue 13, class 10: Ctrl-C printed a KeyboardInterrupt traceback. A long run
     # (3e6 samples, about a minute) interrupted after 8 s: exit 130, one line, and
@@ -481,6 +490,7 @@ def test_an_interrupted_write_leaves_no_partial_file(tmp_path):
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
 
 
+@pytest.mark.slow  # processes of their own: `pytest -m slow`, run by CI
 def test_a_damaged_cache_entry_is_replaced_once(tmp_path):
     # Issue 13, class 10: JAX warns about an entry it cannot read and never writes
     # over it, so the warning came back in every later run. Now: one warning (one

@@ -131,7 +131,12 @@ def _check_ending(status, out, err, *, json_output: bool, command: str):
     assert "Traceback" not in err, err[-4000:]
     if status == 2:
         # One line naming the problem (after argparse's usage, for its own refusals).
-        lines = [line for line in err.strip().splitlines() if "warning:" not in line]
+        # (Warnings and the "deployjax: ..." notices of work done apart.)
+        lines = [
+            line
+            for line in err.strip().splitlines()
+            if "warning:" not in line and not line.startswith("deployjax: ")
+        ]
         errors = [line for line in lines if f"deployjax {command}: error:" in line]
         assert len(errors) == 1 and lines[-1] == errors[0], err
         assert all(line.startswith(("usage:", " ")) for line in lines[:-1]), err

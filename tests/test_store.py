@@ -12,6 +12,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from helpers import ROOT, run_python, without_inflation
 
 import deployjax as dj
@@ -165,6 +166,7 @@ def _child(cache: Path, system: str = "drogue", **env) -> dict:
     return json.loads(done.stdout)
 
 
+@pytest.mark.slow  # four processes: `pytest -m slow`, run by CI
 def test_a_later_process_loads_instead_of_tracing(tmp_path):
     first = _child(tmp_path)
     assert first["statistics"] == {"loaded": 0, "stored": 1, "traced": 0}

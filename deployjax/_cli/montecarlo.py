@@ -45,11 +45,10 @@ def _cmd_montecarlo(args) -> int:
         except ValueError as error:
             raise _BadInput(f"--processes: {error}") from None
         return run_local_processes(args.argv, args.processes)
-    from tqdm import tqdm
-
     from .._studies.montecarlo import monte_carlo
+    from .feedback import progress
 
-    bar = tqdm(total=args.n, desc="samples", unit="sample", disable=None, leave=False)
+    bar = progress(args.n, "Monte Carlo", "sample")
     try:
         result = monte_carlo(
             case,
