@@ -204,3 +204,13 @@ def without_inflation(case_dict: dict) -> dict:
     constraints = dict(case_dict.get("constraints", {}))
     constraints.pop("max_opening_load", None)
     return {**case_dict, "constraints": constraints}
+
+
+def without_feedback(stderr: str) -> str:
+    """A run's stderr without what it says while it works ("deployjax: ..." lines:
+    compile notices, and progress when stderr is not a terminal)."""
+    return "".join(
+        line
+        for line in stderr.splitlines(keepends=True)
+        if not line.startswith("deployjax: ")
+    )

@@ -15,6 +15,7 @@ from helpers import (
     run_deployjax,
     run_python,
     without_compile_notices,
+    without_feedback,
     without_inflation,
 )
 
@@ -400,8 +401,8 @@ def test_ctrl_c_exits_130_with_one_line_and_no_partial_output(tmp_path):
     process.send_signal(signal.SIGINT)
     out, err = process.communicate(timeout=120)
     assert process.returncode == 130, err
-    # (With a cold cache, the compile notice may come first.)
-    assert without_compile_notices(err).strip() == "deployjax montecarlo: interrupted"
+    # (What it said while it worked comes first: its progress, a compile notice.)
+    assert without_feedback(err).strip() == "deployjax montecarlo: interrupted"
     assert out == "" and list(tmp_path.iterdir()) == []
 
 
