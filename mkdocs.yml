@@ -96,6 +96,7 @@ nav:
   - Ground tests: ground-test.md
   - Flight test: flight-test.md
   - Performance: performance.md
+  - Performance history: performance-history.md
   - Verification: verification.md
   - Mutation testing: mutation.md
   - Libraries: libraries.md

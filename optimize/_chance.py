@@ -43,7 +43,7 @@ class ChanceConstraint:
             ([`deployjax.failure_sensitivity`][deployjax.failure_sensitivity]) is the
             optimizer's constraint (default ``max(512, ceil(10 / P))``: about ten
             failures expected at P). An evaluation's cost is proportional to the draws
-            (forward mode, one tangent per design variable; see docs/performance.md).
+            (forward mode, one tangent per design variable; see docs/performance-history.md).
         seed: the seed of those draws.
         verification_samples: the size of the independent Monte-Carlo run that
             verifies the design (default: ``ceil(200 / P)`` rounded up to a multiple

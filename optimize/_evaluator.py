@@ -13,7 +13,7 @@ that asks several questions of one case structure (several systems' designs,
 sensitivities and then a minimum design) compiles the simulation once, and the store
 keeps it for the next process. A Jacobian is one call per direction: one tangent
 traces and compiles faster than ``jax.jacfwd``'s batch of them, which vmaps the
-solver's loops (see docs/performance.md), and a minimum design needs the full
+solver's loops (see docs/performance-history.md), and a minimum design needs the full
 Jacobian once, at its answer.
 """
 

@@ -6,7 +6,7 @@ the one compiled program behind every derivative deployjax and optimize report.
 their margins' derivatives from the same program (``optimize._evaluator``): for one
 case structure a process, or the store (`deployjax._runtime.store`) across processes, compiles it
 once for all of them. One tangent traces and compiles faster than ``jax.jacfwd``'s
-batch of one per parameter (which vmaps the solver's loops; docs/performance.md).
+batch of one per parameter (which vmaps the solver's loops; docs/performance-history.md).
 """
 
 from __future__ import annotations

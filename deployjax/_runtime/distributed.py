@@ -14,7 +14,7 @@ line calls `initialize_distributed` first thing, which reads:
 its share. On a CPU, XLA runs the thunks of one computation concurrently on a
 thread pool as large as the process's CPUs, and for the simulation's small
 per-step kernels the hand-offs between cores cost more than they gain (see
-docs/performance.md); processes pinned to their own cores do not
+docs/performance-history.md); processes pinned to their own cores do not
 share anything but the final gather.
 
 On CPU the processes talk through the gloo collectives. From Python, call

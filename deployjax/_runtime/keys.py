@@ -24,7 +24,7 @@ _LAPACK = re.compile(r"custom_call @lapack_")
 #: others (``cpu_options``). XLA's newer "fusion emitters" (its MLIR code
 #: generation for fused loops) take a large share of the compile time of the
 #: simulation and of its tangent, and the classic emitters run them about as fast
-#: (docs/performance.md,
+#: (docs/performance-history.md,
 #: "XLA's classic emitters for the single-case programs"). The simulation's
 #: results are the same bit for bit; derivatives move in their last bits (up to
 #: 3e-15 relative), the rounding of another fusion. The Monte-Carlo batches and

@@ -80,7 +80,7 @@ def _smooth_chunk(
     """The chunk's sums and their Jacobian in x, by forward mode (one tangent per
     parameter, batched with the samples): for the few parameters of a design or a
     sensitivity study it compiles faster than reverse mode and runs faster
-    (docs/performance.md), with the same values."""
+    (docs/performance-history.md), with the same values."""
     key = jax.random.wrap_key_data(key_data)
     total = _smooth_total(
         x, paths, indices, weights, key, case, lows, highs, smoothing, modes

@@ -29,7 +29,7 @@ from .statistics import MonteCarloResult
 
 # The batches compile with XLA's default options (its fusion emitters): the vmapped
 # code runs 30% faster with them than with the store's `CPU_COMPILER_OPTIONS`
-# (docs/performance.md).
+# (docs/performance-history.md).
 @stored_jit(
     name="deployjax.monte_carlo_chunk",
     cpu_options=XLA_DEFAULTS,

@@ -81,7 +81,7 @@ def optimize_design(
     See `optimize._optimizer` for the method. Compiles once per case structure and
     set of design variables (the store keeps the programs for the next process);
     then each iteration is one forward-mode pass per design variable (robust: over
-    every draw). docs/performance.md has the figures.
+    every draw). docs/performance-history.md has the figures.
     """
     require_case(case)
     # The command line's ranges (--max-iterations).
