@@ -50,7 +50,10 @@ DEFAULT_TEXT = default_case_text()
 #: The default case, as ``case_to_dict`` gives it (the simulation's optional keys
 #: filled in with their defaults).
 EXPECTED_DEFAULT = {
-    "name": "default: low-ballistic-coefficient vehicle, mortar deployment",
+    "name": (
+        "default: the report's example, a 38 m/s mortar that leaves the lines slack "
+        "(the trade fixes it)"
+    ),
     "planet": {"gravity": 9.80665},
     "atmosphere": {"model": "constant", "density": 0.0040, "pressure": 287.0},
     "flight": {"velocity": 450.0, "altitude": 40000.0, "flight_path_angle": 0.0},
@@ -191,7 +194,7 @@ def test_default_case_text_is_the_packaged_file():
     assert "[simulation]                 # optional" in DEFAULT_TEXT
     for key in ("rtol", "atol", "max_steps"):  # optional, not in the default file
         assert key not in DEFAULT_TEXT
-    assert DEFAULT_TEXT.startswith('name = "default: low-ballistic-coefficient')
+    assert DEFAULT_TEXT.startswith('name = "default: the report\'s example, a 38 m/s mortar')
 
 
 @pytest.mark.parametrize("system", sorted(SYSTEMS))

@@ -5,6 +5,7 @@ import os
 import re
 import subprocess
 import sys
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,9 @@ from deployjax import (
     simulate,
 )
 from deployjax.internal import main
+
+# A case with a mortar and no drogue or rocket table.
+PEPP_CASE = resources.files("deployjax") / "cases" / "pepp_tmx1451.toml"
 
 SIMULATE_KEYS = {
     "status",
@@ -611,6 +615,10 @@ def test_fuzz_every_value_option_with_bad_values(capsys):
         (["trade", "--system", "drogue"], "unrecognized arguments: --system"),
         (["trade", "--systems", "mortar,parachute"], "--systems: unknown system"),
         (["trade", "--systems", "mortar,mortar"], "--systems: a system named twice"),
+        (
+            ["trade", str(PEPP_CASE), "--systems", "mortar,rocket"],
+            "--systems: the case has no [rocket] table",
+        ),
     ):
         try:
             status = main(args)

@@ -15,7 +15,7 @@ from reference import G0, derivatives, reference_simulate, tension_at_vehicle
 from scipy.integrate import quad
 
 DEFAULT_TOML = """
-name = "default: low-ballistic-coefficient vehicle, mortar deployment"
+name = "default: the report's example, a 38 m/s mortar that leaves the lines slack (the trade fixes it)"
 [planet]
 gravity = 9.80665
 [atmosphere]
