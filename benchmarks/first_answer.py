@@ -43,6 +43,8 @@ ROOT = HERE.parent
 
 #: (figure, command line after ``deployjax``, warm target s, empty-cache target s).
 COMMANDS = (
+    # The parser answers without importing JAX (the cache plays no part).
+    ("help", ["--help"], 0.5, 0.5),
     ("simulate", ["simulate", "--json"], 1.5, None),
     ("sensitivities", ["sensitivities", "--json"], 3.0, None),
     ("minimum", ["minimum", "--system", "mortar", "--json"], 3.0, 12.0),
@@ -54,10 +56,11 @@ COMMANDS = (
     ("trade_report", ["trade", "--json", "--report", "REPORT"], None, None),
 )
 
-#: A quick run's commands: the two with a part of their own in the table (the
-#: minimum's answer, the peer's question; the Monte Carlo run's split of its time),
-#: the Monte Carlo run one chunk.
+#: A quick run's commands: the three with a part of their own in the table (the
+#: help's time, the minimum's answer, the peer's question; the Monte Carlo run's
+#: split of its time), the Monte Carlo run one chunk.
 QUICK_COMMANDS = {
+    "help": ["--help"],
     "minimum": ["minimum", "--system", "mortar", "--json"],
     "montecarlo": ["montecarlo", "-n", "1024", "--json"],
 }
@@ -153,7 +156,8 @@ def section_commands(repeat: int, scratch: Path, quick: bool) -> dict:
         entry |= measure_pair(
             [*deployjax_command(quick), *args], repeat, scratch, quick
         )
-        out = json.loads(entry.pop("stdout"))
+        stdout = entry.pop("stdout")
+        out = json.loads(stdout) if "--json" in args else {}
         if name == "montecarlo":  # the run's own split of its wall time
             entry["simulation_rate_per_s"] = out["simulation_rate"]
             entry["run_wall_time_s"] = out["wall_time"]

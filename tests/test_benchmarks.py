@@ -98,6 +98,7 @@ def test_first_answer():
     done = _run("first_answer.py", "--quick", timeout=900)
     assert done.returncode == 0, _report(done)
     for figure in (
+        "deployjax --help, warm cache",
         "deployjax minimum --system mortar --json, warm cache",
         "deployjax montecarlo -n 1024 --json, warm cache",
         "its simulation rate (compilation excluded), warm",
