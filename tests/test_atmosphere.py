@@ -354,6 +354,37 @@ def test_us1976_grad_exactly_at_boundaries(z):
     )
 
 
+# The Standard's Table 4: the molecular-scale temperature gradient L_b (K/km') of
+# the layer whose base is H_b, for the two bases that a float64 altitude maps onto
+# exactly (for 20, 32, 47 and 51 km' the computed H steps over H_b from one
+# altitude to the next).
+US76_LAPSE_ABOVE = {11e3: 0.0, 71e3: -2.0}
+
+
+def _altitude_at_exact_base(h_base: float) -> float:
+    """A geometric altitude whose geopotential height, as float64 arithmetic computes
+    it (H = r0 z / (r0 + z)), is H_b exactly: the neighbours of ``geometric(H_b)``
+    are searched ulp by ulp."""
+    z = geometric(h_base)
+    for _ in range(64):
+        h = R0 * z / (R0 + z)
+        if h == h_base:
+            return z
+        z = np.nextafter(z, np.inf if h < h_base else -np.inf)
+    raise AssertionError(f"no float64 altitude maps to H = {h_base} exactly")
+
+
+@pytest.mark.parametrize("h_base", sorted(US76_LAPSE_ABOVE))
+def test_us1976_a_layer_base_belongs_to_the_layer_above(h_base):
+    # Exactly at H_b the temperature's slope is the upper layer's L_b (dT/dz = L_b
+    # dH/dz, dH/dz = (r0 / (r0 + z))^2), not the lower layer's: the rule the model
+    # states, and the side every one-sided difference above the base sees.
+    z = _altitude_at_exact_base(h_base)
+    slope = float(jax.grad(US76.temperature_at)(z))
+    expected = US76_LAPSE_ABOVE[h_base] * 1e-3 * (R0 / (R0 + z)) ** 2
+    assert slope == pytest.approx(expected, rel=1e-12, abs=1e-15), (h_base, slope)
+
+
 def test_us1976_grad_in_isothermal_layers():
     # The isothermal layers take the exponential branch; the power-law branch must
     # not leak NaN (0 lapse rate) into their gradients.
