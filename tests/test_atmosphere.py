@@ -2,7 +2,7 @@
 and differentiability (grad vs finite differences, vmap, jit)."""
 
 # isort: off
-import deployjax  # noqa: F401  (first: enables float64 before any array exists)
+import deployjax as dj  # (first: enables float64 before any array exists)
 
 # isort: on
 import jax
@@ -212,6 +212,21 @@ def test_us1976_against_ambiance():
     np.testing.assert_allclose(
         US76.temperature_at(z)[below_80], ref.temperature[below_80], rtol=1e-12
     )
+
+
+def test_us1976_case_files_reach_the_models_top():
+    # The case file's altitude range for "us1976" is the model's own, 0 to 86 km
+    # (the Standard's tables end at 86 km): 86000 m is accepted, the next float is
+    # refused with the range in the message.
+    data = dj.case_to_dict(dj.default_case())
+    data["atmosphere"] = {"model": "us1976"}
+    data["flight"]["altitude"] = 86000.0
+    assert isinstance(dj.case_from_dict(data).atmosphere, US1976Atmosphere)
+    data["flight"]["altitude"] = float(np.nextafter(86000.0, np.inf))
+    with pytest.raises(
+        dj.CaseError, match=r"flight\.altitude: must be in \[0, 86000\]"
+    ):
+        dj.case_from_dict(data)
 
 
 def test_us1976_extrapolates_outside_range():
