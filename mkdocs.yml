@@ -54,7 +54,7 @@ plugins:
       # (the docs extra), copied to assets/mathjax/ by docs/_hooks/notebooks.py, so
       # that the pages render offline. Relative to a notebook's page
       # (notebooks/<name>/index.html).
-      custom_mathjax_url: "../../assets/mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full,Safe"
+      custom_mathjax_url: "../../assets/mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full,Safe,local/deployjax"
   - autorefs
   - mkdocstrings:
       default_handler: python

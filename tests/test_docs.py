@@ -85,6 +85,33 @@ def test_the_site_loads_nothing_from_the_network(site):
             assert (page.parent / mathjax).resolve().is_file(), page
 
 
+def test_the_notebooks_math_uses_fonts_the_site_carries(site):
+    # MathJax's HTML-CSS output typesets with its web font: the site carries
+    # Jupyter's copy, whose only web font is STIX-Web. Each configuration file a
+    # notebook page names must exist, and the font that the site's own
+    # configuration names must be there for both outputs (else the math comes out
+    # in the system's fonts with its accents adrift, or as "Math Processing Error",
+    # as seen in headless Chromium before the configuration was added).
+    mathjax = site / "assets" / "mathjax"
+    for page, text in _pages(site).items():
+        if page.parts[-3] != "notebooks":
+            continue
+        (query,) = re.findall(r'<script src="[^"]*MathJax\.js\?config=([^"]+)"', text)
+        names = query.split(",")
+        assert "local/deployjax" in names, (page, names)
+        for name in names:
+            assert (mathjax / "config" / f"{name}.js").is_file(), (page, name)
+    local = (mathjax / "config" / "local" / "deployjax.js").read_text()
+    fonts = set(re.findall(r'(?:webFont|font):\s*"([^"]+)"', local))
+    assert fonts, local
+    for font in fonts:
+        for output in ("HTML-CSS", "SVG"):
+            assert (mathjax / "jax" / "output" / output / "fonts" / font).is_dir(), (
+                output,
+                font,
+            )
+
+
 def test_every_internal_anchor_exists(site):
     # mkdocs's own check covers the links written in docs/; this one covers the
     # built pages as they are, the notebooks' tables of contents included.

@@ -38,10 +38,34 @@ def on_files(files, config):
 MATHJAX_DIR = "assets/mathjax"
 
 
+#: The site's own MathJax configuration (``config/local/deployjax.js``, named in
+#: mkdocs.yml's custom_mathjax_url after the combined configuration). Jupyter ships
+#: MathJax with the STIX-Web fonts only: without this, the HTML-CSS output looks for
+#: its default TeX fonts, finds none, and typesets with whatever fonts the system has
+#: (accents adrift, fractions broken) or fails ("Math Processing Error"). Jupyter's
+#: own pages configure it the same way.
+MATHJAX_LOCAL_CONFIG = """\
+MathJax.Hub.Config({
+  "HTML-CSS": {
+    availableFonts: [],
+    preferredFont: null,
+    webFont: "STIX-Web",
+    imageFont: null
+  },
+  SVG: { font: "STIX-Web" }
+});
+MathJax.Ajax.loadComplete("[MathJax]/config/local/deployjax.js");
+"""
+
+
 def on_post_build(config):
     # MathJax 2.7 as Jupyter ships it (MathJax.js, its TeX input, HTML-CSS and SVG
-    # outputs, fonts, the Safe extension), about 12 MB.
+    # outputs, the STIX-Web fonts, the Safe extension), about 12 MB.
     import jupyter_server_mathjax
 
     source = Path(jupyter_server_mathjax.__file__).parent / "static"
-    shutil.copytree(source, Path(config.site_dir) / MATHJAX_DIR, dirs_exist_ok=True)
+    target = Path(config.site_dir) / MATHJAX_DIR
+    shutil.copytree(source, target, dirs_exist_ok=True)
+    local = target / "config" / "local" / "deployjax.js"
+    local.parent.mkdir(parents=True, exist_ok=True)
+    local.write_text(MATHJAX_LOCAL_CONFIG, encoding="utf-8")
