@@ -84,8 +84,14 @@ def result_jacobian(
 def sensitivities(case: Case) -> dict[str, dict[str, float]]:
     """d(output)/d(parameter) for ``deployment_time``, ``rate_at_end`` and
     ``min_tension`` (and the line-stretch time and load and the snatch load with a
-    ``[snatch]`` table, `sensitivity_outputs`), by forward-mode
-    differentiation through the simulation.
+    ``[snatch]`` table, the opening load, its time and the fill time with an
+    ``[inflation]`` table: `sensitivity_outputs`), by forward-mode
+    differentiation through the simulation, one direction per parameter.
+
+    The program is a stored one (compiled once per case structure and kept on disk
+    with `enable_cache`): a later process loads it instead of tracing it, so this is
+    the quick way to the gradient of a result in a new process; ``jax.grad`` of
+    `simulate_case` gives the same derivatives and is traced in each process.
 
     Returns ``{output: {parameter path: derivative}}`` over every numeric parameter of
     the case that the simulation reads (the active system's table, not the other
