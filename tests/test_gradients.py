@@ -234,6 +234,9 @@ def test_gradient_matches_central_difference(cases, system, path):
             assert ad == pytest.approx(fd, rel=2e-7), (name, ad, fd)
 
 
+# 40-90 s of compiling a reverse-mode program of its own: in the slow tier
+# (`pytest -m slow`, run by CI), so that the suite stays under 10 minutes.
+@pytest.mark.slow
 def test_reverse_mode_under_vmap_across_stalls_time_limit_and_full_stretch(cases):
     # Reverse mode (jax.grad through diffrax's checkpointed loop) under vmap, over a
     # batch that mixes a stall at the start, a stall in the lines, the time limit
