@@ -21,6 +21,13 @@ segment starts at every section boundary (terminal event ``x = X_{k+1}``) and at
 rocket burnout (the integration goes to ``t_b`` exactly, then continues with zero
 thrust). A terminal event ``xdot = 0`` (falling) ends the run with a stall.
 
+Known limitation: events are found by the sign of their function at step ends, so a
+step in which ``x`` passes a section's end, ``xdot`` then falls through zero and ``x``
+is back below the end at the step's end is taken for a stall beyond that end (seen
+on 1 sample in 10^5 of the dispersed case, x = 42.000123 m with 42 m in all;
+``benchmarks/peer_numba.py`` searches for the end up to the stall and
+``tests/test_peer_numba.py::test_full_stretch_just_before_a_stall`` covers it).
+
 Public API:
 
 * :func:`reference_simulate` -- run one case, returning a result dict.

@@ -130,6 +130,48 @@ def test_rocket_burnout_after_full_stretch_and_climbing_flight(default_dict):
     _assert_matches_reference(d, "rocket")
 
 
+#: Sample 89303 of ``deployjax montecarlo`` (built-in dispersed case, seed 0), found
+#: beside the Numba peer (benchmarks/peer_numba.py): x reaches the total length
+#: (42 m) at only 0.08 m/s, and the rate would fall through zero soon after.
+PASSES_THEN_STALLS = {
+    "mortar.ejection_velocity": 39.91170472018424,
+    "parachute.sections[0].friction": 34.88611450028159,
+    "parachute.sections[0].pressure_parameter": 0.06585065892014645,
+    "atmosphere.density": 0.0045026855113084645,
+    "flight.velocity": 469.81157308355546,
+}
+
+
+def test_full_stretch_reached_just_before_the_rate_falls_to_zero():
+    # The reference's events are found by sign at its step ends, and in its step x
+    # passes 42 m and comes back below it before xdot reaches 0: it reports a stall
+    # (tests/reference.py, "Known limitation"). Its dense output still says when x
+    # reached 42 m; deployjax must end there at full stretch.
+    import tomllib
+    from importlib import resources
+
+    from helpers import set_path
+    from scipy.optimize import brentq
+
+    path = resources.files("deployjax") / "cases" / "dispersed.toml"
+    data = tomllib.loads(path.read_text())
+    case = deployjax.load_case(path)
+    for key, value in PASSES_THEN_STALLS.items():
+        set_path(data, key, value)
+        case = deployjax.set_parameter(case, key, value)
+    last = reference_simulate(data)["solutions"][-1]
+    crossing = brentq(
+        lambda t: last["sol"](t)[0] - 42.0, last["t_start"], last["t_end"], xtol=1e-14
+    )
+    result = simulate(case)
+    assert status_name(result.status) == "full_stretch"
+    assert float(result.deployed_length) == pytest.approx(42.0, abs=1e-9)
+    # measured: 3.0e-6 s (at 0.079 m/s a length error of 2e-7 m is 3e-6 s) and
+    # 7.5e-5 m/s.
+    assert abs(float(result.deployment_time) - crossing) < 1e-5
+    assert abs(float(result.rate_at_end) - last["sol"](crossing)[1]) < 3e-4
+
+
 @pytest.mark.parametrize("system", SYSTEMS)
 @pytest.mark.parametrize("angle", [35.0, -50.0], ids=["climbing", "descending"])
 def test_gravity_along_the_flight_path_matches_reference(default_dict, system, angle):
