@@ -458,3 +458,67 @@ def test_cli_flight_velocity_infeasible():
     assert "Traceback" not in done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "infeasible" in lines[0]
+
+
+# --------------------------------------------------------------------------------
+# Eq. (10) at the edge of feasibility: the braces (and (E)_F of eq. D2) exactly zero,
+# just above and just below it. Equal ground and flight pressures make the braces
+# (Delta v)_G^2 exactly; a small excess of flight pressure makes them negative.
+# --------------------------------------------------------------------------------
+
+#: A 1 kg ground pack (9.80665 N), a 2 kg flight pack, a 1000 kg vehicle, a
+#: 0.01 m^2 bore and a 0.5 m stroke: the braces are v_G^2 + 2 (p_G - p_F) 0.005 / 1.
+_EDGE = {
+    "ground_pack_weight": G0,
+    "flight_pack_weight": 2.0 * G0,
+    "vehicle_weight": 1000.0 * G0,
+    "bore_area": 0.01,
+    "stroke": 0.5,
+}
+
+
+def _edge(ground_velocity: float, pressure_excess: float) -> dict:
+    """Eq. (10)'s arguments with the braces v_G^2 - 0.01 * pressure_excess."""
+    return _EDGE | {
+        "ground_velocity": ground_velocity,
+        "ground_pressure": 1000.0,
+        "flight_pressure": 1000.0 + pressure_excess,
+    }
+
+
+@pytest.mark.parametrize(
+    "ground_velocity, pressure_excess, braces",
+    [(0.0, 0.0, 0.0), (math.sqrt(0.5), 0.0, 0.5), (0.0, 50.0, -0.5)],
+    ids=["zero", "just above", "just below"],
+)
+def test_flight_ejection_at_the_edge_of_feasibility(
+    ground_velocity, pressure_excess, braces
+):
+    # By hand: (Delta v)_F = sqrt((W_G / W_F) (1 + W_F / W_v) braces) where the
+    # braces are > 0, else no ejection (0, a zero gradient, feasible false); (E)_F =
+    # (m_p)_G braces / 2 (D2), here braces / 2 J.
+    args = _edge(ground_velocity, pressure_excess)
+    feasible = braces > 0.0
+    expected = math.sqrt(0.5 * (1.0 + 2.0 / 1000.0) * braces) if feasible else 0.0
+    assert bool(flight_ejection_feasible(**args)) is feasible
+    velocity = float(flight_ejection_velocity(**args))
+    assert velocity == pytest.approx(expected, rel=1e-14, abs=0.0)
+    balance = flight_ejection_balance(**args, initial_velocity=100.0)
+    assert bool(balance.feasible) is feasible
+    assert float(balance.energy) == pytest.approx(braces / 2.0, rel=1e-12, abs=1e-15)
+    assert float(balance.relative_velocity) == pytest.approx(
+        expected, rel=1e-12, abs=0.0
+    )
+    if not feasible:
+        assert float(balance.pack_velocity) == float(balance.vehicle_velocity) == 100.0
+    # The gradients exist everywhere, and are zero where there is no ejection
+    # (at the edge itself too, where sqrt's derivative is infinite).
+    for name in ("ground_velocity", "flight_pressure"):
+
+        def velocity_of(value, name=name):
+            return flight_ejection_velocity(**(args | {name: value}))
+
+        gradient = float(jax.grad(velocity_of)(float(args[name])))
+        assert np.isfinite(gradient), name
+        if not feasible:
+            assert gradient == 0.0, name
