@@ -3,7 +3,7 @@ fresh processes, with an empty and a warm cache, beside a peer tool.
 
 Run from the repository root::
 
-    python benchmarks/first_answer.py             # commands, library, peer (~4 min)
+    python benchmarks/first_answer.py             # commands, library, peers (~7 min)
     python benchmarks/first_answer.py --suite     # also the test suite, empty and kept cache
     python benchmarks/first_answer.py --skip peer --repeat 5
     python benchmarks/first_answer.py --quick     # a check that it runs (seconds)
@@ -13,7 +13,10 @@ empty ``DEPLOYJAX_CACHE_DIR`` (nothing traced, compiled or stored yet), ``warm``
 after one run of the same command has filled it. Warm figures are medians of
 ``--repeat`` runs (min and max beside). The peer (``peer_aerosandbox.py``, needs
 ``pip install aerosandbox``) answers ``deployjax minimum --system mortar``'s
-question by collocation; its answer must agree with deployjax's to 1e-6.
+question by collocation; its answer must agree with deployjax's to 1e-6. The
+Monte-Carlo peer (``montecarlo_peer.py``, needs ``pip install numba``) runs one
+round of ``deployjax montecarlo`` beside the Numba loop on the same 100,000
+samples (about 2 min; not in a quick run).
 
 Prints a table (measured, target, met?) and writes ``benchmarks/first_answer.json``
 (a section left out keeps its figures from the file's previous run). ``--quick``
@@ -26,6 +29,7 @@ Timings on a shared machine vary by tens of percent: compare figures of one run.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -257,6 +261,39 @@ print(json.dumps({"value": design.value, "resolve_s": times}))
     return result
 
 
+#: The Monte-Carlo peer's run in a full run of this script: one round of
+#: benchmarks/montecarlo_peer.py at this many samples (its own run has 3 rounds).
+MONTECARLO_PEER_SAMPLES = 100_000
+
+
+def section_montecarlo_peer(scratch: Path, quick: bool) -> dict:
+    """``deployjax montecarlo`` beside the Numba peer on the same samples (one round
+    of ``benchmarks/montecarlo_peer.py``, 1 and 2 processes / threads). Not in a
+    quick run (``montecarlo_peer.py --quick`` is that benchmark's own)."""
+    if quick:
+        log("Monte-Carlo peer: not in a quick run (montecarlo_peer.py --quick)")
+        return {"skipped": "not in a quick run"}
+    if importlib.util.find_spec("numba") is None:
+        log("Monte-Carlo peer: numba is not installed (pip install numba): skipped")
+        return {"skipped": "numba is not installed"}
+    log(f"Monte-Carlo peer: {MONTECARLO_PEER_SAMPLES} samples, one round")
+    output = scratch / "montecarlo_peer.json"
+    argv = [sys.executable, str(HERE / "montecarlo_peer.py"), "--rounds", "1"]
+    argv += ["--samples", str(MONTECARLO_PEER_SAMPLES), "--output", str(output)]
+    run(argv, None)
+    figures = json.loads(output.read_text())["samples"][str(MONTECARLO_PEER_SAMPLES)]
+    return {
+        "samples": MONTECARLO_PEER_SAMPLES,
+        **{
+            name: figures[name]["median"]
+            for name in ("deployjax_1", "peer_1", "deployjax_2", "peer_2")
+        },
+        "ratio_1": figures["ratio_1"]["median"],
+        "ratio_2": figures["ratio_2"]["median"],
+        "agreement": figures["agreement"],
+    }
+
+
 def section_suite() -> dict:
     """The suite twice on one cache directory of its own: empty (as after a change
     to deployjax or optimize, whose source keys every stored program), then kept
@@ -406,6 +443,22 @@ def rows(results: dict) -> list[tuple[str, str, str, str]]:
                 "",
             )
         )
+    mc_peer = results.get("montecarlo_peer", {})
+    if "ratio_1" in mc_peer:
+        for count in (1, 2):
+            unit = "process" if count == 1 else "processes"
+            thread = "thread" if count == 1 else "threads"
+            out.append(
+                (
+                    f"Monte Carlo, {mc_peer['samples']:,} samples, deployjax "
+                    f"{count} {unit} vs Numba peer {count} {thread}",
+                    f"{mc_peer[f'deployjax_{count}']:.3g} vs "
+                    f"{mc_peer[f'peer_{count}']:.3g} samples/s "
+                    f"(ratio {mc_peer[f'ratio_{count}']:.2f})",
+                    ">= 1",
+                    "yes" if mc_peer[f"ratio_{count}"] >= 1.0 else "NO",
+                )
+            )
     suites = results.get("suite", {})
     if "wall_s" in suites:  # a file from before the kept cache: one empty-cache run
         suites = {"empty": suites}
@@ -465,7 +518,7 @@ def main() -> None:
         "--skip",
         action="append",
         default=[],
-        choices=("commands", "library", "peer"),
+        choices=("commands", "library", "peer", "montecarlo_peer"),
         help="leave out a section",
     )
     parser.add_argument("--suite", action="store_true", help="time the test suite")
@@ -485,7 +538,7 @@ def main() -> None:
     previous = json.loads(output.read_text()) if output and output.exists() else {}
     results: dict = {
         name: previous[name]
-        for name in ("commands", "library", "peer", "suite")
+        for name in ("commands", "library", "peer", "montecarlo_peer", "suite")
         if name in previous
     }
     results["machine"] = info
@@ -500,6 +553,8 @@ def main() -> None:
             results["peer"] = section_peer(
                 repeat, scratch, results.get("commands", {}), args.quick
             )
+        if "montecarlo_peer" not in args.skip:
+            results["montecarlo_peer"] = section_montecarlo_peer(scratch, args.quick)
     if args.suite:
         results["suite"] = section_suite()
     table = rows(results)
