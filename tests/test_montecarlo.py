@@ -870,3 +870,44 @@ def test_failure_modes_mean_the_same_for_counts_and_smoothed_estimates(snatch_ca
     assert smoothed["smoothed"]["stall"] > 0.99
     assert smoothed["smoothed"]["late"] < 1e-6
     assert smoothed["smoothed"]["any"] > 0.99
+
+
+#: ``deployjax montecarlo -n 50000 --seed 0 --samples FILE`` on the built-in dispersed
+#: case, its first 1024 rows, written by the engine as it was at c1e1308 (events
+#: bisected to two ulp of time), before the Illinois event finder.
+STORED_RESULTS = Path(__file__).parent / "data" / "montecarlo_dispersed_seed0_1024.csv"
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    import csv
+
+    with path.open(newline="") as file:
+        rows = list(csv.DictReader(file))
+    return {
+        key: np.array(
+            [row[key] for row in rows], dtype=object if key == "status" else float
+        )
+        for key in rows[0]
+    }
+
+
+def test_results_equal_the_stored_ones_of_the_earlier_engine(dispersed, tmp_path):
+    # The same samples as before a change of the engine's numerics: the draws
+    # exactly, every status, and the results to 1e-9 (measured 2.5e-14 relative for
+    # the time, 9.5e-12 N for the tension, 2.6e-12 m/s for the rate, on 50,000
+    # samples); the failure counts, quantiles and worst samples follow from them.
+    stored = _read_csv(STORED_RESULTS)
+    result = dj.monte_carlo(dispersed, len(stored["index"]), seed=0)
+    result.write_csv(tmp_path / "now.csv")
+    now = _read_csv(tmp_path / "now.csv")
+    assert now.keys() == stored.keys()
+    np.testing.assert_array_equal(now["status"], stored["status"])
+    assert (stored["status"] == "stall").sum() == 7  # the file holds both outcomes
+    for key in now:
+        if key == "status":
+            continue
+        if key in ("deployment_time", "min_tension", "rate_at_end"):
+            scale = np.maximum(np.abs(stored[key]), 1.0)
+            assert np.max(np.abs(now[key] - stored[key]) / scale) <= 1e-9, key
+        else:  # the index and the drawn values
+            np.testing.assert_array_equal(now[key], stored[key])

@@ -72,7 +72,7 @@ def _field(t, y, args):
 def _event(t, y, args, **kwargs):
     """Falls through zero where the segment ends. Paying out: at the first of the
     section's end (x = end) and a stall (rate = 0), both positive inside a segment
-    (see ``_bisection.py``). Held at line stretch: at the first of the release (T =
+    (see ``event_root.py``). Held at line stretch: at the first of the release (T =
     R) and the tension's first maximum (dT/dt = 0), ``min(R - T, dT/dt)``; after
     full stretch at that maximum alone."""
 
@@ -188,8 +188,8 @@ def _tracked_tension(t, y, args):
 def _solver_parts(settings, adjoint, save_steps: bool, elastic: bool) -> dict:
     """The keyword arguments of ``diffrax.diffeqsolve`` that stay the same from one
     segment to the next: the vector field, what is saved at the end (and at every
-    step with ``save_steps``), the event (falls through zero, bisected), the solver
-    and the case's tolerances. The minimum of T_V is tracked inside the solver
+    step with ``save_steps``), the event (falls through zero, found by
+    `EventIllinois`), the solver and the case's tolerances. The minimum of T_V is tracked inside the solver
     (`TrackingSolver`, which reads the solver state at the end), and with elastic
     lines the maximum of the line tension at the bag by a second tracker around the
     first; the points of every step are saved only when a series or samples are
@@ -197,7 +197,7 @@ def _solver_parts(settings, adjoint, save_steps: bool, elastic: bool) -> dict:
     dominate the cost."""
     import diffrax
 
-    from .bisection import EventBisection
+    from .event_root import EventIllinois
     from .tracking import tracking_solver
 
     end = diffrax.SubSaveAt(t1=True, fn=_save_point)
@@ -213,7 +213,7 @@ def _solver_parts(settings, adjoint, save_steps: bool, elastic: bool) -> dict:
         ),
         event=diffrax.Event(
             cond_fn=_event,
-            root_finder=EventBisection(),  # type: ignore[call-arg]  # see _bisection.py
+            root_finder=EventIllinois(),  # type: ignore[call-arg]  # see event_root.py
             direction=False,
         ),
         max_steps=settings.max_steps,
