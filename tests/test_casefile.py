@@ -194,7 +194,9 @@ def test_default_case_text_is_the_packaged_file():
     assert "[simulation]                 # optional" in DEFAULT_TEXT
     for key in ("rtol", "atol", "max_steps"):  # optional, not in the default file
         assert key not in DEFAULT_TEXT
-    assert DEFAULT_TEXT.startswith('name = "default: the report\'s example, a 38 m/s mortar')
+    assert DEFAULT_TEXT.startswith(
+        "name = \"default: the report's example, a 38 m/s mortar"
+    )
 
 
 @pytest.mark.parametrize("system", sorted(SYSTEMS))
