@@ -159,9 +159,9 @@ def agreement(case: dict, csv: Path, peer_results: Path, other: Path | None) -> 
     tension_abs = np.abs(peer["min_tension"] - dj["min_tension"])
     tension_rel = tension_abs / np.maximum(np.abs(dj["min_tension"]), 1.0)
     full = same & (dj["status"] == 0)
-    rate_rel = np.abs(peer["rate_at_end"] - dj["rate_at_end"]) / np.abs(
-        dj["rate_at_end"]
-    )
+    # Relative only at full stretch (a stall's rate is a root, 0: read below as such).
+    rate_scale = np.where(full, np.abs(dj["rate_at_end"]), 1.0)
+    rate_rel = np.abs(peer["rate_at_end"] - dj["rate_at_end"]) / rate_scale
     out = {
         "samples": int(len(same)),
         "status_differs": int(np.sum(~same)),
