@@ -214,3 +214,16 @@ def without_feedback(stderr: str) -> str:
         for line in stderr.splitlines(keepends=True)
         if not line.startswith("deployjax: ")
     )
+
+
+#: Sample 89303 of ``deployjax montecarlo`` (built-in dispersed case, seed 0), found
+#: beside the Numba peer (benchmarks/peer_numba.py): x reaches the total length
+#: (42 m) at only 0.08 m/s, and the rate would fall through zero soon after; the
+#: scipy reference, which finds events by sign at its step ends, sees a stall there.
+PASSES_THEN_STALLS = {
+    "mortar.ejection_velocity": 39.91170472018424,
+    "parachute.sections[0].friction": 34.88611450028159,
+    "parachute.sections[0].pressure_parameter": 0.06585065892014645,
+    "atmosphere.density": 0.0045026855113084645,
+    "flight.velocity": 469.81157308355546,
+}

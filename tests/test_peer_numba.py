@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import PASSES_THEN_STALLS
 from reference import reference_monte_carlo, reference_simulate
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("benchmarks")]
@@ -97,18 +98,6 @@ def test_default_mortar_leaves_the_lines_slack():
     assert ref["min_tension"] < 0.0
     assert peer["min_tension"] < 0.0
     assert abs(peer["min_tension_time"] - ref["min_tension_time"]) < TENSION_TIME
-
-
-#: Sample 89303 of ``deployjax montecarlo`` (built-in dispersed case, seed 0): x
-#: passes the total length at 0.08 m/s, then xdot falls through zero, both inside
-#: one step, and x is back below 42 m at the step's end.
-PASSES_THEN_STALLS = {
-    "mortar.ejection_velocity": 39.91170472018424,
-    "parachute.sections[0].friction": 34.88611450028159,
-    "parachute.sections[0].pressure_parameter": 0.06585065892014645,
-    "atmosphere.density": 0.0045026855113084645,
-    "flight.velocity": 469.81157308355546,
-}
 
 
 def test_full_stretch_just_before_a_stall():

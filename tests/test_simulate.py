@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import parameter_difference, without_inflation
+from helpers import PASSES_THEN_STALLS, parameter_difference, without_inflation
 from reference import reference_simulate
 
 import deployjax
@@ -128,18 +128,6 @@ def test_rocket_burnout_after_full_stretch_and_climbing_flight(default_dict):
     d["rocket"]["total_impulse"] = 6000.0  # burns past full stretch
     d["flight"]["flight_path_angle"] = 25.0
     _assert_matches_reference(d, "rocket")
-
-
-#: Sample 89303 of ``deployjax montecarlo`` (built-in dispersed case, seed 0), found
-#: beside the Numba peer (benchmarks/peer_numba.py): x reaches the total length
-#: (42 m) at only 0.08 m/s, and the rate would fall through zero soon after.
-PASSES_THEN_STALLS = {
-    "mortar.ejection_velocity": 39.91170472018424,
-    "parachute.sections[0].friction": 34.88611450028159,
-    "parachute.sections[0].pressure_parameter": 0.06585065892014645,
-    "atmosphere.density": 0.0045026855113084645,
-    "flight.velocity": 469.81157308355546,
-}
 
 
 def test_full_stretch_reached_just_before_the_rate_falls_to_zero():
