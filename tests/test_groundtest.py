@@ -286,6 +286,20 @@ def test_two_point_solution_when_the_other_root_is_true():
     )
 
 
+@pytest.mark.parametrize("friction", [-0.5, 0.0])
+def test_two_point_root_with_friction_at_the_edge_of_physical(friction):
+    # A root is physical when K >= 0 and F_fr >= 0: data made with F_fr = -0.5 N
+    # (a bag whose measured resistance sits below the pressure term, e.g. a
+    # calibration offset) has a true root that is not physical; F_fr = 0 is.
+    section = {"friction": friction, "pressure_parameter": 3e-4}
+    f1, f2 = _resistance(section, 50.0), _resistance(section, 20.0)
+    solution = dj.two_point_solution(50.0, 20.0, f1, f2, 101325.0, 0.2)
+    root = solution.report_root
+    assert root.pressure_parameter == pytest.approx(3e-4, rel=1e-9)
+    assert root.friction == pytest.approx(friction, abs=1e-6)
+    assert root.physical is (friction >= 0.0)
+
+
 def test_two_point_solution_refuses_equal_points():
     with pytest.raises(ValueError):
         dj.two_point_solution(10.0, 10.0, 5.0, 6.0, 1e5, 0.2)
@@ -354,6 +368,22 @@ def test_fit_with_rates_and_uncovered_section():
     assert fit.rate_residual_rms == pytest.approx(0.05, rel=0.15)
     s0 = fit.sections[0]
     assert abs(s0.friction - 30.0) < 3 * s0.friction_std
+
+
+@pytest.mark.slow  # a fit of its own record length: 30-40 s of compiling
+def test_a_record_that_ends_at_a_section_start_does_not_cover_it():
+    # The data cover a section when they reach past its start: a record that ends
+    # exactly at the canopy's start (30 m) covers the lines only (a section with no
+    # data would leave its F_fr and K undetermined).
+    truth = dj.case_from_dict(_ground_dict())
+    times, x, _ = _synthetic(truth)
+    end = int(np.argmax(x >= 30.0))
+    assert 0 < end and x[end - 1] < 30.0
+    x = x[: end + 1].copy()
+    x[end] = 30.0  # within a step of the record (1 ms) of where it was
+    fit = dj.fit_resistance(truth, times[: end + 1], x)
+    assert [s.index for s in fit.sections] == [0]
+    assert np.isfinite(fit.sections[0].friction_std)
 
 
 BAD_FILES = {
