@@ -204,6 +204,28 @@ def test_drogue_ground_test_is_refused():
         dj.simulate_ground_test(dj.default_case("drogue"))
 
 
+def test_local_derivatives_of_a_smooth_record_by_hand():
+    # x = sin(7 t) + 0.3 t^2 at 1 kHz (no polynomial, so a window off its point, of
+    # another width or another coefficient shows): value, rate and acceleration
+    # against the closed forms, away from the ends (half a window) where each
+    # window is centred, and everywhere. Measured: 2.1e-7 m, 7.9e-7 m/s and
+    # 2.7e-2 m/s^2 inside; 2.2e-7, 2.2e-4 and 8.8e-2 with the ends.
+    t = np.arange(0.0, 1.0, 1e-3)
+    x = np.sin(7.0 * t) + 0.3 * t**2
+    value, rate, acceleration = dj.local_derivatives(t, x)
+    errors = (
+        np.abs(value - x),
+        np.abs(rate - (7.0 * np.cos(7.0 * t) + 0.6 * t)),
+        np.abs(acceleration - (-49.0 * np.sin(7.0 * t) + 0.6)),
+    )
+    inside = slice(12, -12)
+    for error, bound_inside, bound in zip(
+        errors, (4e-7, 2e-6, 5e-2), (4e-7, 4e-4, 0.15), strict=True
+    ):
+        assert error[inside].max() < bound_inside
+        assert error.max() < bound
+
+
 def _synthetic(case, rate=1000.0):
     end = float(dj.simulate_ground_test(case).deployment_time)
     times = np.arange(0.0, end, 1.0 / rate)
