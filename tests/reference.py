@@ -26,7 +26,9 @@ step in which ``x`` passes a section's end, ``xdot`` then falls through zero and
 is back below the end at the step's end is taken for a stall beyond that end (seen
 on 1 sample in 10^5 of the dispersed case, x = 42.000123 m with 42 m in all;
 ``benchmarks/peer_numba.py`` searches for the end up to the stall and
-``tests/test_peer_numba.py::test_full_stretch_just_before_a_stall`` covers it).
+``tests/test_peer_numba.py::test_full_stretch_just_before_a_stall`` and
+``tests/test_simulate.py::test_full_stretch_reached_just_before_the_rate_falls_to_zero``
+cover it).
 
 Public API:
 
