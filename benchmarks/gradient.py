@@ -12,8 +12,9 @@ from summary import Rows, fmt
 
 
 def gradient_problem(case, adjoint_reverse, adjoint_forward):
-    """The optimizer's scalar objective + penalty (the augmented Lagrangian with
-    unit multipliers and penalty, every constraint term active) as a function of
+    """A scalar of the optimizer's outputs, the objective + a quadratic penalty of
+    the margins (an augmented Lagrangian with unit multipliers and penalty, every
+    constraint term active), as a function of
     the mortar's ejection velocity, and the optimizer's (objective, margins)."""
     import jax.numpy as jnp
 

@@ -2,6 +2,8 @@
 ``equinox.internal``): no promise of stability."""
 
 from ._evaluator import Evaluator as Evaluator
+from ._optimizer._qp import elastic_step as elastic_step
+from ._optimizer._qp import solve_qp as solve_qp
 from ._problem import AbstractProblem as AbstractProblem
 from ._problem import DesignProblem as DesignProblem
 from ._problem import RobustProblem as RobustProblem

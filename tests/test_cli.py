@@ -98,7 +98,7 @@ try:
     runpy.run_module("deployjax", run_name="__main__")
 except SystemExit as done:
     assert done.code == 0, done.code
-heavy = ("jax", "jaxlib", "equinox", "diffrax", "optax", "numpy", "matplotlib")
+heavy = ("jax", "jaxlib", "equinox", "diffrax", "numpy", "matplotlib")
 print(",".join(sorted({m.split(".")[0] for m in sys.modules} & set(heavy))))
 """
 

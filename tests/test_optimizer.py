@@ -1,4 +1,4 @@
-"""The optax design optimizer (optimize.optimize_design) and the trade study:
+"""The SQP design optimizer (optimize.optimize_design) and the trade study:
 reported designs checked with the plain simulation and the independent scipy
 reference model, agreement with the exact minimum designs, gradients of the
 objective and of the margins against finite differences, infeasible problems, bad
@@ -222,6 +222,13 @@ def test_trade_study_recommends_the_lightest_feasible(single_designs, default_di
     # with a short allowed deployment time (2 s): "the rocket extractor system
     # produces a smaller reaction load and is the lighter weight system".
     assert study.recommended == "rocket"
+    # Issue 31: evaluations within twice IPOPT's on the same problems, derivatives
+    # and coordinates (`python benchmarks/optimizer_peer.py`, 2026-12-22: IPOPT 11,
+    # 8 and 10 simulations; the SQP 3, 7 and 16 with its polish, the former
+    # augmented Lagrangian 60, 53 and 148).
+    ipopt = {"mortar": 11, "drogue": 8, "rocket": 10}
+    for system, design in study.designs.items():
+        assert design.iterations <= 2 * ipopt[system], (system, design.iterations)
     rocket, drogue = study.designs["rocket"], study.designs["drogue"]
     assert rocket.reaction_load < drogue.reaction_load
     # Its weight is eq. (12), W_r = I_T / (zeta I_S), of the reported design,

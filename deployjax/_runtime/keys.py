@@ -15,7 +15,7 @@ import jax
 #: Version of the file layout (part of every key).
 _FORMAT = 3
 #: The JAX stack whose versions are part of every key.
-_STACK = ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax", "optax")
+_STACK = ("jax", "jaxlib", "equinox", "diffrax", "optimistix", "lineax")
 #: LAPACK's kernels are bound to the process when a program using them is lowered;
 #: a stored program that calls them needs that done first (`_bind_lapack`).
 _LAPACK = re.compile(r"custom_call @lapack_")

@@ -124,7 +124,7 @@ def add_optimize(commands, context) -> None:
         "optimize",
         help="the lightest design of one system that meets every constraint",
         description=(
-            "Gradient-based design (optax, augmented Lagrangian, gradients by forward "
+            "Gradient-based design (SQP with exact gradients by forward "
             "mode through the diffrax simulation) of one deployment system: minimize "
             "hardware weight plus reaction-load structure "
             "(optimize.structure_weight_per_reaction_load) over the system's design "

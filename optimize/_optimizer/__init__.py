@@ -1,4 +1,4 @@
-"""Gradient-based design of a deployment system with optax.
+"""Gradient-based design of a deployment system by sequential quadratic programming.
 
 The problem: minimize the objective (`optimize.objective`, system weight plus
 reaction-load structure) over the design variables, within their bounds, subject to
@@ -6,22 +6,27 @@ the constraint margins of `optimize.constraint_margins` being >= 0.
 
 Method:
 
-1. **Augmented Lagrangian** (Powell-Hestenes-Rockafellar, for inequalities) of the
-   scaled objective and margins, minimized by projected L-BFGS (optax's
-   ``scale_by_lbfgs`` with Armijo backtracking) in normalised coordinates ``z`` in
-   [0, 1] (logarithmic between positive bounds); multipliers are
-   updated after each inner run and the penalty grows when the violation does not
-   shrink, so the iterates converge onto the constraint boundary rather than near it.
+1. **SQP** in normalised coordinates ``z`` in [0, 1] (logarithmic between positive
+   bounds), objective divided by its starting value, margins by their scales. Each
+   step solves a small dense QP (the damped BFGS model of the Lagrangian, the
+   linearized margins, the bounds and a trust region; Goldfarb-Idnani's dual
+   active-set method, with the linearized violations penalized in l1 where they
+   cannot be met: Fletcher's Sl1QP) and accepts or rejects it by the l1 merit
+   function, with a second-order correction where the margins' curvature spoils
+   a step (`_state`, `_qp`). The problems have one to a few variables, bounds and
+   a few smooth inequality constraints with exact gradients: an SQP takes a
+   handful of evaluations where the former augmented Lagrangian (projected L-BFGS
+   inner solves, optax) took 50-150 (docs/performance-history.md).
    Value and gradient come from forward-mode passes through the diffrax simulation,
    one ``jax.jvp`` per design variable, by the program that minimum designs share
    (``optimize._evaluator``), compiled once per case structure.
    The margins are the simulation's own: min T_V is the exact continuous-time
    minimum with its envelope-theorem derivative, smooth except where the location of
-   the minimum jumps from one local minimum to another. The outer iteration is a
+   the minimum jumps from one local minimum to another. The iteration is a
    state machine (`_state`: ``init``, ``step``, ``terminate``, as optimistix's
    iterative solvers), the state carried from step to step.
 2. **Polish**: Gauss-Newton projection of the iterate onto the active constraints
-   (those with a positive multiplier or a near-zero margin), to a margin of 1e-8 of
+   (those with a positive QP multiplier or a near-zero margin), to a margin of 1e-8 of
    each constraint's scale.
 3. **Verification**: the simulation's margins at the polished point itself (the
    compiled evaluator's values, the same simulation as `optimize.exact_margins`

@@ -22,7 +22,7 @@ def robust_design(
     if problem.coarse_draws < problem.draws:
         # First with a subset of the draws (cheap), then all of them.
         coarse = solve(problem.with_surrogate(draws=problem.coarse_draws), z, options)
-        solution = solve(problem, coarse.z, options, coarse.history, coarse.lagrangian)
+        solution = solve(problem, coarse.z, options, coarse.history, coarse.warm)
     else:
         solution = solve(problem, z, options)
     return calibrate(problem, solution, options)
@@ -94,5 +94,5 @@ def _retarget(
         new = problem.verify(projected)
         if feasible(new) and np.all(problem.scaled(new)[active] < 1e-4):
             return projected, new, latest
-    solution = solve(problem, z, options, latest.history, latest.lagrangian)
+    solution = solve(problem, z, options, latest.history, latest.warm)
     return solution.z, solution.margins, solution

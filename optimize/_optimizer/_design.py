@@ -40,7 +40,7 @@ def optimize_design(
     start: Mapping[str, float] | None = None,
     failure_probability: float | ChanceConstraint | None = None,
     max_iterations: int = 400,
-    max_step: float = 0.2,
+    max_step: float = 0.1,
     tolerance: float = 1e-6,
     callback: Callable[[Iteration], None] | None = None,
     verification_callback: Callable[[int, int], None] | None = None,
@@ -68,12 +68,12 @@ def optimize_design(
             (its 95 % interval above or around P), the surrogate's target is lowered and
             the design re-optimized, up to three times; a design whose verification
             interval lies above P is reported infeasible.
-        max_iterations: most evaluations (value and gradient) of the augmented
-            Lagrangian phase, line-search trials included (per optimization round).
-        max_step: longest step in normalised coordinates (the bounds are 0 and 1).
-        tolerance: convergence tolerance: projected gradient of the inner problems,
-            scaled violation and relative change of the objective between multiplier
-            updates.
+        max_iterations: most evaluations (value and gradient) of the SQP,
+            rejected trials and corrections included (per optimization round).
+        max_step: the first trust-region radius, the longest first step in
+            normalised coordinates (the bounds are 0 and 1).
+        tolerance: convergence tolerance: the SQP step's length (normalised
+            coordinates) and the scaled violation.
         callback: called with every [`Iteration`][optimize.Iteration] (progress bars).
         verification_callback: robust design: called with (samples done, samples)
             during each verifying Monte-Carlo run (progress bars).

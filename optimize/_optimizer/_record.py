@@ -21,6 +21,8 @@ class Recorder:
         evaluations: evaluations of this solve (its budget is ``max_iterations``).
         best_feasible: (objective, z) of the lightest feasible iterate of this
             solve, or None.
+        status: the run's status (a name of `deployjax.STATUS_NAMES`) at the last
+            evaluation.
     """
 
     def __init__(
@@ -42,6 +44,7 @@ class Recorder:
         problem, history = self.problem, self.history
         self.evaluations += 1
         f, g, df, dg, status = problem.evaluate(z)
+        self.status = status
         scales = problem.scales
         finite = np.isfinite([f, *g]).all() and np.isfinite(df).all()
         finite = finite and np.isfinite(dg).all()

@@ -1,5 +1,4 @@
-"""One solve of the design problem: the augmented Lagrangian's steps until they
-terminate, then the polish and the verification of the design (the module
+"""One solve of the design problem: the SQP steps until they terminate, then the polish and the verification of the design (the module
 docstring of `optimize._optimizer`)."""
 
 from __future__ import annotations
@@ -12,12 +11,13 @@ import numpy as np
 from .._bracket import illinois
 from .._objective import objective
 from .._problem import AbstractProblem
-from ._lagrangian import AugmentedLagrangian
 from ._result import Iteration
-from ._state import Options, init, step, terminate
+from ._state import Options, Warm, init, step, terminate
 
 #: Scaled margin the polish aims at (a hair inside the feasible side).
 _POLISH_TARGET = 1e-8
+#: Restarts of a solve that ends at a stationary point of the violation.
+_RESTARTS = 2
 
 
 def feasible(margins: Mapping[str, float]) -> bool:
@@ -32,14 +32,15 @@ class Solution:
         z: the design (verified).
         margins: its verified margins.
         history: every iteration so far (of earlier solves too).
-        lagrangian: the augmented Lagrangian the solve ended with (a warm start).
+        warm: the BFGS matrix, multipliers and penalties the solve ended with (a
+            warm start).
         termination: why it stopped (a key of `optimize.TERMINATIONS`).
     """
 
     z: np.ndarray
     margins: dict[str, float]
     history: tuple[Iteration, ...]
-    lagrangian: AugmentedLagrangian
+    warm: Warm
     termination: str
 
 
@@ -48,22 +49,76 @@ def solve(
     z: np.ndarray,
     options: Options,
     history: Sequence[Iteration] = (),
-    warm: AugmentedLagrangian | None = None,
+    warm: Warm | None = None,
 ) -> Solution:
-    """Augmented Lagrangian, polish and verification from z, after the iterations
-    ``history``; ``warm``: start from the multipliers and penalty a previous solve
-    ended with."""
+    """SQP, polish and verification from z, after the iterations ``history``;
+    ``warm``: start from what a previous solve of the problem ended with.
+
+    A run that ends at a stationary point of the violation starts again (fresh
+    model, first radius) from the best iterate of this solve not yet started
+    from, where that one is better than the end: a run that reaches full stretch,
+    then the fewest constraints violated, then the least. A point where the
+    margins' trade-off has a local minimum (e.g. inside the region of stalled
+    runs, where the deployment-time margin worsens as the full-stretch one
+    improves) is left for one the search has seen beyond it. Twice at most.
+    """
     state = init(problem, z, options, history, warm)
-    while True:
-        done, termination = terminate(state, options)
-        if done:
+    first, tried = state.first, set()
+    for restart in range(_RESTARTS + 1):
+        while True:
+            done, termination = terminate(state, options)
+            if done:
+                break
+            state = step(problem, state, options)
+        assert termination is not None
+        if termination != "stationary" or restart == _RESTARTS:
             break
-        state = step(problem, state, options)
-    assert termination is not None
-    z = polish(problem, state.z, state.lagrangian.multipliers)
+
+        def badness(status, scaled):
+            return (status != "full_stretch", *_badness(scaled))
+
+        tried.add(state.z.tobytes())
+        candidates = [
+            item
+            for item in state.history[first:]
+            if problem.coordinates([item.design[p] for p in problem.paths]).tobytes()
+            not in tried
+        ]
+        if not candidates:
+            break
+        best = min(
+            candidates,
+            key=lambda item: badness(item.status, problem.scaled(item.margins)),
+        )
+        if badness(best.status, problem.scaled(best.margins)) >= badness(
+            state.status, state.outputs[1]
+        ):
+            break
+        previous = state
+        z = problem.coordinates([best.design[p] for p in problem.paths])
+        tried.add(z.tobytes())
+        state = init(problem, z, options, previous.history)
+        state = dataclasses.replace(
+            state,
+            first=first,
+            evaluations=previous.evaluations + state.evaluations,
+            best_feasible=previous.best_feasible,
+        )
+    if np.all(state.outputs[1] > -options.tolerance):
+        z = polish(problem, state.z, state.warm.multipliers)
+    else:
+        # (An infeasible end, e.g. a stationary point of the violation, has no
+        # active set to polish onto.)
+        z = state.z
     iterations = state.history[state.first :]
     z, margins = _verified(problem, z, state.best_feasible, iterations)
-    return Solution(z, margins, state.history, state.lagrangian, termination)
+    return Solution(z, margins, state.history, state.warm, termination)
+
+
+def _badness(scaled: np.ndarray) -> tuple[int, float]:
+    """How far scaled margins are from feasible: the number of violated
+    constraints, then the sum of the violations."""
+    return int(np.sum(scaled < 0)), float(np.sum(np.maximum(0.0, -scaled)))
 
 
 def _verified(problem: AbstractProblem, z, best_feasible, iterations):
@@ -84,11 +139,10 @@ def _verified(problem: AbstractProblem, z, best_feasible, iterations):
         # Infeasible within the bounds: report the iterate that violates the fewest
         # constraints (then the least), which says which constraints conflict.
         def badness(item: Iteration):
-            scaled = problem.scaled(item.margins)
-            return (int(np.sum(scaled < 0)), float(np.sum(np.maximum(0.0, -scaled))))
+            return _badness(problem.scaled(item.margins))
 
         closest = min(iterations, key=badness)
-        if badness(closest) < badness(iterations[-1]):
+        if badness(closest) < _badness(problem.scaled(margins)):
             z = problem.coordinates([closest.design[p] for p in problem.paths])
             margins = problem.verify(z)
     return z, margins

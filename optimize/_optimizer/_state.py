@@ -1,23 +1,53 @@
-"""The outer iteration of the augmented Lagrangian as a state machine, as
-optimistix's iterative solvers are: `init` evaluates the start, `step` runs one
-inner solve and updates the multipliers, `terminate` says whether to stop and why.
-Everything that changes from step to step is in the state (`SolverState`); the
-problem is only evaluated."""
+"""The SQP iteration as a state machine, as optimistix's iterative solvers are:
+`init` evaluates the start, `step` solves the step's QP and searches along it,
+`terminate` says whether to stop and why. Everything that changes from step to
+step is in the state (`SolverState`); the problem is only evaluated.
+
+Each step (Fletcher's Sl1QP with a line search, Nocedal and Wright ch. 18):
+
+1. the QP of the quadratic model of the Lagrangian (the damped BFGS matrix B)
+   and the linearized margins, within the bounds and a box of half-width
+   ``max_step``, with the linearized violations penalized in l1 (`elastic_step`):
+   the plain SQP step wherever the linearized constraints can be met;
+2. a backtracking search on the l1 merit function f / f_0 + nu sum(max(0, -c)),
+   the merit's penalty nu kept above the QP's multipliers (so that the step
+   descends); a full step it rejects gets one second-order correction (the
+   least-squares move back onto the linearized active margins at the trial point,
+   the remedy of the Maratos effect), evaluated before backtracking;
+3. Powell's damped BFGS update of B with the Lagrangian's gradients at both ends
+   (the QP's multipliers), which keeps B positive definite.
+
+It converges where the QP's step is below the tolerance with the margins met:
+the first-order (KKT) conditions hold there to that tolerance, with the QP's
+multipliers. A step below the tolerance with the linearized margins unmet is a
+stationary point of the violation: the constraints cannot be met from there
+(``stationary``).
+"""
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from .._problem import AbstractProblem
-from ._inner import inner_solve
-from ._lagrangian import AugmentedLagrangian
+from ._qp import elastic_step
 from ._record import Recorder
 from ._result import Iteration
-from ._terminations import MAX_OUTER
+
+#: The trust region: a trial is accepted where the merit fell by more than this
+#: fraction of the model's prediction; the radius shrinks to a quarter of the step
+#: below the second, doubles (to at most the whole box) above the third.
+_ACCEPT_ABOVE, _SHRINK_BELOW, _GROW_ABOVE = 1e-4, 0.25, 0.5
+_SHRINK, _GROW = 0.25, 2.0
+#: The l1 penalty: its growth factor where it is too small to meet the linearized
+#: margins, its first value, and where they are met, its ratio to the largest
+#: multiplier and its floor.
+_PENALTY_FACTOR, _FIRST_PENALTY = 10.0, 10.0
+_PENALTY_MARGIN, _MIN_PENALTY = 2.0, 1.0
+#: The largest l1 penalty (beyond it an unmet linearization is infeasible).
+_MAX_PENALTY = 1e8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,36 +61,46 @@ class Options:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class Warm:
+    """What a step hands to the next, and a solve to the next one of the same
+    problem (a warm start): the BFGS matrix, the QP's multipliers, the l1 penalty,
+    the trust region's radius and how many BFGS updates the matrix has had."""
+
+    hessian: np.ndarray
+    multipliers: np.ndarray
+    penalty: float
+    radius: float
+    updates: int = 0
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class SolverState:
     """The optimizer between two steps.
 
     Attributes:
         z: the iterate.
         outputs: the objective, the scaled margins and their Jacobians at z.
-        lagrangian: the augmented Lagrangian (multipliers and penalty) of the next
-            inner solve.
+        objective_scale: the objective's scale (its value at the start, >= 1).
+        warm: the BFGS matrix, multipliers and penalties of the next step.
         evaluations: evaluations of this solve so far.
         history: every iteration so far (of earlier solves too).
         first: where this solve's iterations start in ``history``.
         best_feasible: (objective, z) of the lightest feasible iterate, or None.
-        steps: inner solves (multiplier updates) done.
-        still: consecutive inner solves that did not move.
-        last_violation, last_objective: those at the end of the previous step.
-        converged: whether the last step met the tolerances.
+        status: the run's status at z (``"full_stretch"``...).
+        termination: why it stopped, once it has (a key of
+            `optimize.TERMINATIONS`); None while going on.
     """
 
     z: np.ndarray
     outputs: tuple
-    lagrangian: AugmentedLagrangian
+    objective_scale: float
+    warm: Warm
     evaluations: int
     history: tuple[Iteration, ...]
     first: int
     best_feasible: tuple[float, np.ndarray] | None
-    steps: int = 0
-    still: int = 0
-    last_violation: float = math.inf
-    last_objective: float = math.inf
-    converged: bool = False
+    status: str
+    termination: str | None = None
 
 
 def init(
@@ -68,88 +108,192 @@ def init(
     z: np.ndarray,
     options: Options,
     history: Sequence[Iteration] = (),
-    warm: AugmentedLagrangian | None = None,
+    warm: Warm | None = None,
 ) -> SolverState:
-    """The state at the start z (evaluated); ``warm``: the multipliers and penalty
-    a previous solve ended with, else none and 10."""
+    """The state at the start z (evaluated); ``warm``: what a previous solve of
+    the problem ended with, else the identity, no multipliers and the first
+    penalties."""
     record = Recorder(problem, options.callback, history)
     finite, *outputs = record(z)
     if not finite:
         raise ValueError(
             f"the simulation fails at the starting design {problem.design(z)}"
         )
-    scale = max(abs(float(outputs[0])), 1.0)
     if warm is None:
-        lagrangian = AugmentedLagrangian(
-            scale, np.zeros(len(problem.constraints)), 10.0
+        warm = Warm(
+            np.eye(len(z)),
+            np.zeros(len(problem.constraints)),
+            _FIRST_PENALTY,
+            options.max_step,
         )
-    else:
-        lagrangian = AugmentedLagrangian(scale, warm.multipliers, warm.penalty)
     return SolverState(
-        z=z,
+        z=np.asarray(z, float),
         outputs=tuple(outputs),
-        lagrangian=lagrangian,
+        objective_scale=max(abs(float(outputs[0])), 1.0),
+        warm=warm,
         evaluations=record.evaluations,
         history=tuple(record.history),
         first=len(history),
         best_feasible=record.best_feasible,
+        status=record.status,
     )
+
+
+def _merit(state: SolverState, outputs, penalty: float) -> float:
+    """The l1 merit function: f / f_0 + penalty * sum(max(0, -c))."""
+    f, g = outputs[0], outputs[1]
+    return float(f / state.objective_scale + penalty * np.sum(np.maximum(0, -g)))
 
 
 def step(problem: AbstractProblem, state: SolverState, options: Options) -> SolverState:
-    """One inner solve from the state's iterate, then the multiplier update (and a
-    larger penalty when the violation did not shrink enough)."""
-    record = Recorder(
-        problem,
-        options.callback,
-        state.history,
-        state.evaluations,
-        state.best_feasible,
-    )
-    z, outputs = inner_solve(
-        record,
-        state.lagrangian,
-        state.z,
-        state.outputs,
-        limit=options.max_iterations,
-        max_step=options.max_step,
-        tolerance=options.tolerance,
-    )
-    f, g = outputs[0], outputs[1]
+    """One SQP step from the state's iterate (the module docstring)."""
+    z, outputs, warm = state.z, state.outputs, state.warm
+    f, g, df, dg = outputs
+    gradient = df / state.objective_scale
+    radius = warm.radius
+    lower = np.maximum(-radius, -z)
+    upper = np.minimum(radius, 1.0 - z)
+    penalty = warm.penalty
+    qp = elastic_step(warm.hessian, gradient, dg, g, lower, upper, penalty)
+    if np.any(qp.violations > 0):
+        # Steering: a larger penalty where it meets more of the linearized margins.
+        while penalty < _MAX_PENALTY:
+            larger = min(_PENALTY_FACTOR * penalty, _MAX_PENALTY)
+            candidate = elastic_step(
+                warm.hessian, gradient, dg, g, lower, upper, larger
+            )
+            if np.sum(candidate.violations) > 0.9 * np.sum(qp.violations):
+                break
+            qp, penalty = candidate, larger
+    else:
+        # The linearization is met: a penalty just above the multipliers (a larger
+        # one would weigh the margins' curvature over the objective's progress).
+        penalty = max(
+            _PENALTY_MARGIN * float(np.max(qp.multipliers, initial=0.0)), _MIN_PENALTY
+        )
+    p = qp.step
+    size = float(np.max(np.abs(p), initial=0.0))
     violation = float(np.max(np.maximum(0.0, -g), initial=0.0))
-    lagrangian = state.lagrangian.updated(g)
-    converged = bool(
-        violation < options.tolerance
-        and abs(f - state.last_objective)
-        < options.tolerance * lagrangian.objective_scale
+    if size < options.tolerance:
+        # At the model's minimum (the box not binding) or out of room.
+        met = violation < options.tolerance
+        return dataclasses.replace(
+            state,
+            warm=dataclasses.replace(warm, multipliers=qp.multipliers, penalty=penalty),
+            termination="converged" if met else "stationary",
+        )
+    record = Recorder(
+        problem, options.callback, state.history, state.evaluations, state.best_feasible
     )
-    if not converged and violation > 0.25 * state.last_violation:
-        lagrangian = lagrangian.grown()
-    return dataclasses.replace(
+    trial = np.clip(z + p, 0.0, 1.0)
+    finite, *trial_outputs = record(trial)
+    trial_status = record.status
+    # The model's predicted decrease of the merit, and the actual one.
+    predicted = float(
+        -(gradient @ p + 0.5 * p @ warm.hessian @ p)
+        + penalty * (np.sum(np.maximum(0, -g)) - np.sum(qp.violations))
+    )
+    merit = _merit(state, outputs, penalty)
+
+    def ratio_at(point_outputs) -> float:
+        decrease = merit - _merit(state, point_outputs, penalty)
+        return decrease / max(predicted, 1e-300)
+
+    ratio = ratio_at(trial_outputs) if finite else -np.inf
+    hessian = warm.hessian
+    if finite:
+        # Every trial teaches the model its curvature, accepted or not.
+        hessian = _damped_bfgs(
+            hessian,
+            p,
+            _lagrangian_gradient(state, trial_outputs, qp.multipliers)
+            - _lagrangian_gradient(state, outputs, qp.multipliers),
+            first=state.warm.updates == 0,
+        )
+    point, point_outputs, status = trial, trial_outputs, trial_status
+    # (A trial whose run ends otherwise, e.g. stalls, met a discontinuity that no
+    # correction removes.)
+    curved = (
+        finite
+        and trial_status == state.status
+        and np.sum(np.maximum(0, -trial_outputs[1]))
+        > np.sum(qp.violations) + options.tolerance
+    )
+    if ratio < _ACCEPT_ABOVE and curved and record.evaluations < options.max_iterations:
+        # The margins' curvature spoilt the step (Maratos): a second-order
+        # correction before the radius shrinks.
+        corrected = _second_order_correction(trial, trial_outputs, qp.multipliers > 0)
+        if corrected is not None:
+            corrected_finite, *corrected_outputs = record(corrected)
+            if corrected_finite and ratio_at(corrected_outputs) >= _ACCEPT_ABOVE:
+                point, point_outputs = corrected, corrected_outputs
+                status = record.status
+                ratio = ratio_at(corrected_outputs)
+    base = dataclasses.replace(
         state,
-        z=z,
-        outputs=tuple(outputs),
-        lagrangian=lagrangian,
         evaluations=record.evaluations,
         history=tuple(record.history),
         best_feasible=record.best_feasible,
-        steps=state.steps + 1,
-        still=state.still + 1 if np.array_equal(z, state.z) else 0,
-        last_violation=violation,
-        last_objective=float(f),
-        converged=converged,
     )
+    if ratio < _SHRINK_BELOW:
+        radius = _SHRINK * size
+    elif ratio > _GROW_ABOVE and size > 0.99 * radius:
+        radius = min(_GROW * radius, 1.0)
+    warm = Warm(
+        hessian,
+        qp.multipliers,
+        penalty,
+        radius,
+        warm.updates + (1 if finite else 0),
+    )
+    if ratio >= _ACCEPT_ABOVE:
+        return dataclasses.replace(
+            base, z=point, outputs=tuple(point_outputs), warm=warm, status=status
+        )
+    if radius < options.tolerance:
+        return dataclasses.replace(base, warm=warm, termination="stationary")
+    return dataclasses.replace(base, warm=warm)
+
+
+def _lagrangian_gradient(state: SolverState, outputs, multipliers) -> np.ndarray:
+    return outputs[2] / state.objective_scale - outputs[3].T @ multipliers
+
+
+def _second_order_correction(trial, trial_outputs, active):
+    """The least-squares (minimum-norm) move from the trial point onto the
+    linearization, at the trial point, of the margins the QP held active
+    (``active``); None without any."""
+    if not active.any():
+        return None
+    jacobian = trial_outputs[3][active]
+    correction = -np.linalg.pinv(jacobian) @ trial_outputs[1][active]
+    return np.clip(trial + correction, 0.0, 1.0)
+
+
+def _damped_bfgs(hessian, s, y, *, first: bool = False):
+    """Powell's damped BFGS update (positive definite for any s != 0); ``first``:
+    the identity is first scaled by y'y / s'y (Shanno and Phua)."""
+    if not np.any(s):
+        return hessian
+    sy = float(s @ y)
+    if first and sy > 0:
+        hessian = float(y @ y) / sy * np.eye(len(s))
+    bs = hessian @ s
+    sbs = float(s @ bs)
+    if sbs <= 0:
+        return hessian
+    if sy < 0.2 * sbs:
+        theta = 0.8 * sbs / (sbs - sy)
+        y = theta * y + (1 - theta) * bs
+        sy = float(s @ y)
+    return hessian - np.outer(bs, bs) / sbs + np.outer(y, y) / sy
 
 
 def terminate(state: SolverState, options: Options) -> tuple[bool, str | None]:
     """Whether to stop, and why (a key of `optimize.TERMINATIONS`; None while
     going on)."""
-    if state.converged:
-        return True, "converged"
-    if state.steps >= MAX_OUTER:
-        return True, "max_outer"
+    if state.termination is not None:
+        return True, state.termination
     if state.evaluations >= options.max_iterations:
         return True, "max_iterations"
-    if state.still >= 3:
-        return True, "stationary"
     return False, None
