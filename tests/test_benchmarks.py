@@ -122,6 +122,26 @@ def test_peer():
         assert 30.0 < out["value"] < 60.0, out
 
 
+@pytest.mark.slow  # `pytest -m slow`, run by CI
+def test_optimizer_peer(tmp_path):
+    # IPOPT (through CasADi, the benchmarks extra) on the drogue's design problem.
+    out = tmp_path / "peer.json"
+    done = _run("optimizer_peer.py", "--systems", "drogue", "--json", str(out))
+    if importlib.util.find_spec("casadi") is None:
+        assert done.returncode == 1, _report(done)
+        assert json.loads(done.stdout.strip()) == {"skipped": "casadi is not installed"}
+        return
+    assert done.returncode == 0, _report(done)
+    (row,) = json.loads(out.read_text())["rows"]
+    ours, peer = row["deployjax"], row["ipopt"]
+    assert ours["feasible"] and peer["feasible"] and peer["status"] == "Solve_Succeeded"
+    # Both at the exact minimum (measured 1e-8 and 4e-9).
+    assert ours["relative_error"] < 1e-7 and peer["relative_error"] < 1e-6
+    # Measured 7 against 8: the bound is twice IPOPT's.
+    assert ours["evaluations"] <= 2 * peer["evaluations"], row
+    assert "drogue" in done.stdout
+
+
 def test_classic():
     done = _run("classic.py", "--quick")
     assert done.returncode == 0, _report(done)
