@@ -104,6 +104,7 @@ def solve(
             evaluations=previous.evaluations + state.evaluations,
             best_feasible=previous.best_feasible,
         )
+    assert termination is not None
     if np.all(state.outputs[1] > -options.tolerance):
         z = polish(problem, state.z, state.warm.multipliers)
     else:

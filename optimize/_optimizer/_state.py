@@ -32,7 +32,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .._problem import AbstractProblem
-from ._qp import elastic_step
+from ._qp import StepSolution, elastic_step
 from ._record import Recorder
 from ._result import Iteration
 
@@ -145,14 +145,13 @@ def _merit(state: SolverState, outputs, penalty: float) -> float:
     return float(f / state.objective_scale + penalty * np.sum(np.maximum(0, -g)))
 
 
-def step(problem: AbstractProblem, state: SolverState, options: Options) -> SolverState:
-    """One SQP step from the state's iterate (the module docstring)."""
-    z, outputs, warm = state.z, state.outputs, state.warm
-    f, g, df, dg = outputs
+def _step_qp(state: SolverState) -> tuple[StepSolution, float]:
+    """The step's QP within the trust region, and the l1 penalty of the step."""
+    z, warm = state.z, state.warm
+    _, g, df, dg = state.outputs
     gradient = df / state.objective_scale
-    radius = warm.radius
-    lower = np.maximum(-radius, -z)
-    upper = np.minimum(radius, 1.0 - z)
+    lower = np.maximum(-warm.radius, -z)
+    upper = np.minimum(warm.radius, 1.0 - z)
     penalty = warm.penalty
     qp = elastic_step(warm.hessian, gradient, dg, g, lower, upper, penalty)
     if np.any(qp.violations > 0):
@@ -165,12 +164,29 @@ def step(problem: AbstractProblem, state: SolverState, options: Options) -> Solv
             if np.sum(candidate.violations) > 0.9 * np.sum(qp.violations):
                 break
             qp, penalty = candidate, larger
-    else:
-        # The linearization is met: a penalty just above the multipliers (a larger
-        # one would weigh the margins' curvature over the objective's progress).
-        penalty = max(
-            _PENALTY_MARGIN * float(np.max(qp.multipliers, initial=0.0)), _MIN_PENALTY
-        )
+        return qp, penalty
+    # The linearization is met: a penalty just above the multipliers (a larger one
+    # would weigh the margins' curvature over the objective's progress).
+    largest = float(np.max(qp.multipliers, initial=0.0))
+    return qp, max(_PENALTY_MARGIN * largest, _MIN_PENALTY)
+
+
+def _new_radius(radius: float, size: float, ratio: float) -> float:
+    """The trust region's radius after a trial of length ``size`` whose merit fell
+    by ``ratio`` times the model's prediction."""
+    if ratio < _SHRINK_BELOW:
+        return _SHRINK * size
+    if ratio > _GROW_ABOVE and size > 0.99 * radius:
+        return min(_GROW * radius, 1.0)
+    return radius
+
+
+def step(problem: AbstractProblem, state: SolverState, options: Options) -> SolverState:
+    """One SQP step from the state's iterate (the module docstring)."""
+    z, outputs, warm = state.z, state.outputs, state.warm
+    g = outputs[1]
+    gradient = outputs[2] / state.objective_scale
+    qp, penalty = _step_qp(state)
     p = qp.step
     size = float(np.max(np.abs(p), initial=0.0))
     violation = float(np.max(np.maximum(0.0, -g), initial=0.0))
@@ -235,10 +251,7 @@ def step(problem: AbstractProblem, state: SolverState, options: Options) -> Solv
         history=tuple(record.history),
         best_feasible=record.best_feasible,
     )
-    if ratio < _SHRINK_BELOW:
-        radius = _SHRINK * size
-    elif ratio > _GROW_ABOVE and size > 0.99 * radius:
-        radius = min(_GROW * radius, 1.0)
+    radius = _new_radius(warm.radius, size, ratio)
     warm = Warm(
         hessian,
         qp.multipliers,
