@@ -141,6 +141,25 @@ def test_infeasible_problem_is_reported(default_dict):
     assert design.to_json()["feasible"] is False
 
 
+def test_infeasible_report_from_a_start_that_meets_tension():
+    # At 42 m/s only the reaction load is violated. The l1 violation is smaller
+    # inside the stall region below 33 m/s (three margins violated a little), where
+    # the first search ends; the restart keeps the margins its start meets and
+    # reports the design that violates the reaction load alone, and the least: the
+    # tension-binding minimum (the exact minimum design, by bracketing).
+    case = dj.default_case()
+    design = optimize_design(
+        case, system="mortar", start={"mortar.ejection_velocity": 42.0}
+    )
+    assert design.violated == ("reaction_load",)
+    exact = minimum_design(case, system="mortar", sensitivities=False)
+    assert exact.violated == ("reaction_load",)
+    # Measured 3.6e-7 (the stationary point's tolerance, 1e-6 in coordinates).
+    assert design.design["mortar.ejection_velocity"] == pytest.approx(
+        exact.value, rel=2e-6
+    )
+
+
 @pytest.mark.parametrize(
     ("system", "start", "bad_status"),
     [

@@ -134,10 +134,11 @@ def elastic_step(
     margins: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
-    penalty: float,
+    penalty: float | np.ndarray,
 ) -> StepSolution:
     """The step of Fletcher's Sl1QP: min over lower <= p <= upper of
-    1/2 p'Bp + g'p + penalty * sum(max(0, -(c + J p))).
+    1/2 p'Bp + g'p + sum(penalty * max(0, -(c + J p))) (``penalty``: one for every
+    margin, or one per margin).
 
     As a QP in (p, t): the constraints c + Jp + t >= 0, t >= 0, with the bounds on
     p; t enters the objective linearly (and with a tiny curvature that keeps the
@@ -162,7 +163,7 @@ def elastic_step(
     big = np.zeros((n + m, n + m))
     big[:n, :n] = hessian
     big[n:, n:] = 1e-6 * scale * np.eye(m)
-    linear = np.concatenate([gradient, np.full(m, penalty)])
+    linear = np.concatenate([gradient, np.broadcast_to(penalty, (m,))])
     eye_n, eye_m, zeros = np.eye(n), np.eye(m), np.zeros
     normals = np.vstack(
         [

@@ -12,12 +12,13 @@ from .._bracket import illinois
 from .._objective import objective
 from .._problem import AbstractProblem
 from ._result import Iteration
-from ._state import Options, Warm, init, step, terminate
+from ._state import Options, SolverState, Warm, init, step, terminate
 
 #: Scaled margin the polish aims at (a hair inside the feasible side).
 _POLISH_TARGET = 1e-8
-#: Restarts of a solve that ends at a stationary point of the violation.
-_RESTARTS = 2
+#: Restarts of a solve that ends at a stationary point of the violation, and the
+#: weight in the penalty of the margins a restart's infeasible start meets.
+_RESTARTS, _KEPT_WEIGHT = 2, 1e3
 
 
 def feasible(margins: Mapping[str, float]) -> bool:
@@ -57,7 +58,11 @@ def solve(
     A run that ends at a stationary point of the violation starts again (fresh
     model, first radius) from the best iterate of this solve not yet started
     from, where that one is better than the end: a run that reaches full stretch,
-    then the fewest constraints violated, then the least. A point where the
+    then the fewest constraints violated, then the least. On the first restart
+    from an infeasible point, the margins it meets weigh a thousand times more in
+    the penalty, and where that run ends stationary the next goes on from its end
+    with all weighed alike again (a margin met at both ends may be violated in
+    between). A point where the
     margins' trade-off has a local minimum (e.g. inside the region of stalled
     runs, where the deployment-time margin worsens as the full-stretch one
     improves) is left for one the search has seen beyond it. Twice at most.
@@ -73,37 +78,22 @@ def solve(
         assert termination is not None
         if termination != "stationary" or restart == _RESTARTS:
             break
-
-        def badness(status, scaled):
-            return (status != "full_stretch", *_badness(scaled))
-
+        if not np.all(state.weights == 1.0):
+            # Stationary for the weighted penalty: on from there, all alike.
+            state = _restarted(problem, state, state.z, None, options, first)
+            continue
         tried.add(state.z.tobytes())
-        candidates = [
-            item
-            for item in state.history[first:]
-            if problem.coordinates([item.design[p] for p in problem.paths]).tobytes()
-            not in tried
-        ]
-        if not candidates:
+        start = _restart_point(problem, state, first, tried)
+        if start is None:
             break
-        best = min(
-            candidates,
-            key=lambda item: badness(item.status, problem.scaled(item.margins)),
-        )
-        if badness(best.status, problem.scaled(best.margins)) >= badness(
-            state.status, state.outputs[1]
-        ):
-            break
-        previous = state
-        z = problem.coordinates([best.design[p] for p in problem.paths])
+        z, met = start
         tried.add(z.tobytes())
-        state = init(problem, z, options, previous.history)
-        state = dataclasses.replace(
-            state,
-            first=first,
-            evaluations=previous.evaluations + state.evaluations,
-            best_feasible=previous.best_feasible,
-        )
+        # The first restart from an infeasible point keeps the margins it meets
+        # (weighed far above the others): the search then reduces the violations
+        # it has without trading them for new ones.
+        keep = restart == 0 and not met.all()
+        weights = np.where(met, _KEPT_WEIGHT, 1.0) if keep else None
+        state = _restarted(problem, state, z, weights, options, first)
     assert termination is not None
     if np.all(state.outputs[1] > -options.tolerance):
         z = polish(problem, state.z, state.warm.multipliers)
@@ -114,6 +104,53 @@ def solve(
     iterations = state.history[state.first :]
     z, margins = _verified(problem, z, state.best_feasible, iterations)
     return Solution(z, margins, state.history, state.warm, termination)
+
+
+def _restart_point(problem: AbstractProblem, state: SolverState, first: int, tried):
+    """The best iterate of this solve (from ``first``) not yet started from, if it
+    is better than the end: a run that reaches full stretch, then the fewest
+    constraints violated, then the least. Its z and which margins it meets, or
+    None."""
+
+    def badness(status, scaled):
+        return (status != "full_stretch", *_badness(scaled))
+
+    def coordinates(item: Iteration) -> np.ndarray:
+        return problem.coordinates([item.design[p] for p in problem.paths])
+
+    candidates = [
+        item
+        for item in state.history[first:]
+        if coordinates(item).tobytes() not in tried
+    ]
+    if not candidates:
+        return None
+    best = min(
+        candidates, key=lambda item: badness(item.status, problem.scaled(item.margins))
+    )
+    scaled = problem.scaled(best.margins)
+    if badness(best.status, scaled) >= badness(state.status, state.outputs[1]):
+        return None
+    return coordinates(best), scaled >= 0
+
+
+def _restarted(
+    problem: AbstractProblem,
+    previous: SolverState,
+    z: np.ndarray,
+    weights: np.ndarray | None,
+    options: Options,
+    first: int,
+) -> SolverState:
+    """A fresh state at z that goes on counting the solve's evaluations, its
+    iterations from ``first`` and its lightest feasible iterate."""
+    state = init(problem, z, options, previous.history, weights=weights)
+    return dataclasses.replace(
+        state,
+        first=first,
+        evaluations=previous.evaluations + state.evaluations,
+        best_feasible=previous.best_feasible,
+    )
 
 
 def _badness(scaled: np.ndarray) -> tuple[int, float]:

@@ -87,6 +87,9 @@ class SolverState:
         first: where this solve's iterations start in ``history``.
         best_feasible: (objective, z) of the lightest feasible iterate, or None.
         status: the run's status at z (``"full_stretch"``...).
+        weights: each margin's weight in the l1 penalty (ones; larger for the
+            margins met at the start of a restart from an infeasible point, which
+            the restart then keeps).
         termination: why it stopped, once it has (a key of
             `optimize.TERMINATIONS`); None while going on.
     """
@@ -100,6 +103,7 @@ class SolverState:
     first: int
     best_feasible: tuple[float, np.ndarray] | None
     status: str
+    weights: np.ndarray
     termination: str | None = None
 
 
@@ -109,10 +113,11 @@ def init(
     options: Options,
     history: Sequence[Iteration] = (),
     warm: Warm | None = None,
+    weights: np.ndarray | None = None,
 ) -> SolverState:
     """The state at the start z (evaluated); ``warm``: what a previous solve of
     the problem ended with, else the identity, no multipliers and the first
-    penalties."""
+    penalties; ``weights``: the margins' weights in the penalty (default ones)."""
     record = Recorder(problem, options.callback, history)
     finite, *outputs = record(z)
     if not finite:
@@ -136,13 +141,20 @@ def init(
         first=len(history),
         best_feasible=record.best_feasible,
         status=record.status,
+        weights=np.ones(len(problem.constraints)) if weights is None else weights,
     )
 
 
+def _violation(state: SolverState, margins) -> float:
+    """The weighted l1 violation sum(w max(0, -c))."""
+    return float(state.weights @ np.maximum(0.0, -np.asarray(margins)))
+
+
 def _merit(state: SolverState, outputs, penalty: float) -> float:
-    """The l1 merit function: f / f_0 + penalty * sum(max(0, -c))."""
-    f, g = outputs[0], outputs[1]
-    return float(f / state.objective_scale + penalty * np.sum(np.maximum(0, -g)))
+    """The l1 merit function: f / f_0 + penalty * sum(w max(0, -c))."""
+    return float(
+        outputs[0] / state.objective_scale + penalty * _violation(state, outputs[1])
+    )
 
 
 def _step_qp(state: SolverState) -> tuple[StepSolution, float]:
@@ -152,22 +164,24 @@ def _step_qp(state: SolverState) -> tuple[StepSolution, float]:
     gradient = df / state.objective_scale
     lower = np.maximum(-warm.radius, -z)
     upper = np.minimum(warm.radius, 1.0 - z)
-    penalty = warm.penalty
-    qp = elastic_step(warm.hessian, gradient, dg, g, lower, upper, penalty)
+    penalty, weights = warm.penalty, state.weights
+    qp = elastic_step(warm.hessian, gradient, dg, g, lower, upper, penalty * weights)
     if np.any(qp.violations > 0):
         # Steering: a larger penalty where it meets more of the linearized margins.
         while penalty < _MAX_PENALTY:
             larger = min(_PENALTY_FACTOR * penalty, _MAX_PENALTY)
             candidate = elastic_step(
-                warm.hessian, gradient, dg, g, lower, upper, larger
+                warm.hessian, gradient, dg, g, lower, upper, larger * weights
             )
-            if np.sum(candidate.violations) > 0.9 * np.sum(qp.violations):
+            if _violation(state, -candidate.violations) > 0.9 * _violation(
+                state, -qp.violations
+            ):
                 break
             qp, penalty = candidate, larger
         return qp, penalty
     # The linearization is met: a penalty just above the multipliers (a larger one
     # would weigh the margins' curvature over the objective's progress).
-    largest = float(np.max(qp.multipliers, initial=0.0))
+    largest = float(np.max(qp.multipliers / weights, initial=0.0))
     return qp, max(_PENALTY_MARGIN * largest, _MIN_PENALTY)
 
 
@@ -207,7 +221,7 @@ def step(problem: AbstractProblem, state: SolverState, options: Options) -> Solv
     # The model's predicted decrease of the merit, and the actual one.
     predicted = float(
         -(gradient @ p + 0.5 * p @ warm.hessian @ p)
-        + penalty * (np.sum(np.maximum(0, -g)) - np.sum(qp.violations))
+        + penalty * (_violation(state, g) - _violation(state, -qp.violations))
     )
     merit = _merit(state, outputs, penalty)
 
@@ -232,8 +246,8 @@ def step(problem: AbstractProblem, state: SolverState, options: Options) -> Solv
     curved = (
         finite
         and trial_status == state.status
-        and np.sum(np.maximum(0, -trial_outputs[1]))
-        > np.sum(qp.violations) + options.tolerance
+        and _violation(state, trial_outputs[1])
+        > _violation(state, -qp.violations) + options.tolerance
     )
     if ratio < _ACCEPT_ABOVE and curved and record.evaluations < options.max_iterations:
         # The margins' curvature spoilt the step (Maratos): a second-order
