@@ -322,6 +322,20 @@ def test_two_point_root_with_friction_at_the_edge_of_physical(friction):
     assert root.physical is (friction >= 0.0)
 
 
+def test_two_point_double_root_with_zero_friction():
+    # Data of F_fr = 0, K = 0.5 at rates 4 and 1 m/s with p_inf A_b = 3 N (exact in
+    # binary): F_re = 3 K x / (1 + K x) = 2 N and 1 N. K sqrt(x1 x2) = 1, so the two
+    # roots of eq. (C5) coincide: b = -1/2 and the discriminant b^2 - 1/(x1 x2) is
+    # exactly 0. Both roots are K = 0.5 with F_fr = 0 (eq. C4) exactly, a physical
+    # root (K >= 0, F_fr >= 0: the edge belongs to the physical side).
+    solution = dj.two_point_solution(4.0, 1.0, 2.0, 1.0, 6.0, 0.5)
+    assert solution.real
+    for root in (solution.report_root, solution.other_root):
+        assert root.pressure_parameter == 0.5
+        assert root.friction == 0.0
+        assert root.physical
+
+
 def test_two_point_solution_refuses_equal_points():
     with pytest.raises(ValueError):
         dj.two_point_solution(10.0, 10.0, 5.0, 6.0, 1e5, 0.2)
