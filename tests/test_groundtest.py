@@ -336,6 +336,17 @@ def test_two_point_double_root_with_zero_friction():
         assert root.physical
 
 
+def test_two_points_that_no_root_reproduces():
+    # Rates 4 and 1 m/s, p_inf A_b = 5 N, F_re = 4 N and 1 N: b = (5 - 5/3 * 3) / 8
+    # = 0 and the discriminant is -1/(x1 x2) = -0.25 (eq. C5 has complex roots; no
+    # F_fr, K of eq. (8) reproduces both points).
+    solution = dj.two_point_solution(4.0, 1.0, 4.0, 1.0, 10.0, 0.5)
+    assert not solution.real
+    for root in (solution.report_root, solution.other_root):
+        assert np.isnan(root.pressure_parameter) and np.isnan(root.friction)
+        assert not root.physical
+
+
 def test_two_point_solution_refuses_equal_points():
     with pytest.raises(ValueError):
         dj.two_point_solution(10.0, 10.0, 5.0, 6.0, 1e5, 0.2)
