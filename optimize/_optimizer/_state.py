@@ -116,8 +116,8 @@ def init(
     weights: np.ndarray | None = None,
 ) -> SolverState:
     """The state at the start z (evaluated); ``warm``: what a previous solve of
-    the problem ended with, else the identity, no multipliers and the first
-    penalties; ``weights``: the margins' weights in the penalty (default ones)."""
+    the problem ended with (its radius reset to ``max_step``), else the identity,
+    no multipliers and the first penalties; ``weights``: the margins' weights in the penalty (default ones)."""
     record = Recorder(problem, options.callback, history)
     finite, *outputs = record(z)
     if not finite:
@@ -131,6 +131,10 @@ def init(
             _FIRST_PENALTY,
             options.max_step,
         )
+    else:
+        # The model carries over; the radius starts afresh (a solve that converged
+        # may have ended with a radius below the tolerance).
+        warm = dataclasses.replace(warm, radius=options.max_step)
     return SolverState(
         z=np.asarray(z, float),
         outputs=tuple(outputs),
