@@ -433,6 +433,74 @@ def test_a_record_that_ends_at_a_section_start_does_not_cover_it():
     assert np.isfinite(fit.sections[0].friction_std)
 
 
+@pytest.mark.slow  # a fit and scipy's least squares on the simulation: about a minute
+def test_fit_with_rates_is_the_optimum_of_its_documented_weights():
+    # fit_resistance with rates: a first pass with unit weights, then a second with
+    # the position and rate residuals weighted by 1 / (their RMS after the first).
+    # Written here again with scipy's least squares on the same simulated ground
+    # test: its first pass from the true values gives the weights; its second pass,
+    # started at deployjax's answer, must not move from it (the answer is the
+    # optimum of the documented weighted objective), while the unweighted optimum
+    # lies elsewhere (the weights matter to this noisy record).
+    from scipy.optimize import least_squares
+
+    truth = dj.case_from_dict(_ground_dict())
+    times, x, rate = _synthetic(truth)
+    rng = np.random.default_rng(5)
+    x = x + rng.normal(0, 0.02, len(x))
+    rate = rate + rng.normal(0, 0.2, len(x))
+    fit = dj.fit_resistance(truth, times, x, rate)
+    assert fit.converged
+    indices = [s.index for s in fit.sections]
+    n = len(indices)
+
+    def residuals(log_parameters, weights):
+        values = np.exp(log_parameters)
+        case = dj.set_parameters(
+            truth,
+            {
+                **{
+                    f"parachute.sections[{i}].friction": values[j]
+                    for j, i in enumerate(indices)
+                },
+                **{
+                    f"parachute.sections[{i}].pressure_parameter": values[n + j]
+                    for j, i in enumerate(indices)
+                },
+            },
+        )
+        state = np.asarray(
+            dj.simulate_ground_test(case, sample_times=times).samples.state
+        )
+        return np.concatenate(
+            [(state[:, 0] - x) * weights[0], (state[:, 1] - rate) * weights[1]]
+        )
+
+    sections = truth.parachute.sections
+    true = np.log(
+        [sections[i].friction for i in indices]
+        + [sections[i].pressure_parameter for i in indices]
+    )
+    tight = {"xtol": 1e-14, "ftol": 1e-14, "gtol": 1e-14, "x_scale": "jac"}
+    first = least_squares(residuals, true, args=([1.0, 1.0],), **tight)
+    unit = residuals(first.x, [1.0, 1.0])
+    weights = [
+        1.0 / np.sqrt(np.mean(unit[: len(x)] ** 2)),
+        1.0 / np.sqrt(np.mean(unit[len(x) :] ** 2)),
+    ]
+    answer = np.array(
+        [s.friction for s in fit.sections]
+        + [s.pressure_parameter for s in fit.sections]
+    )
+    second = least_squares(
+        residuals, np.log(answer), args=(weights,), diff_step=1e-5, **tight
+    )
+    # Measured: scipy moves it by 5e-9 at most (relative); the unweighted optimum is
+    # 0.3-3 % away.
+    np.testing.assert_allclose(np.exp(second.x), answer, rtol=1e-6)
+    assert np.max(np.abs(np.exp(first.x) / answer - 1)) > 1e-3
+
+
 BAD_FILES = {
     "missing column": (
         "t,rate\n" + "".join(f"{i},{i}\n" for i in range(20)),
