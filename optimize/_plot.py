@@ -69,7 +69,7 @@ def plot_convergence(design, path: str | Path | None = None):
         values = np.array([h.design[path_name] for h in history])
         axes[2].plot(it, values / design.design[path_name], label=path_name)
     axes[2].set_ylabel("design / reported design")
-    axes[2].set_xlabel("iteration (evaluations, line-search trials included)")
+    axes[2].set_xlabel("iteration (evaluations, rejected trials included)")
     axes[2].legend(fontsize=8)
     for ax in axes:
         ax.grid(True, alpha=0.3)
