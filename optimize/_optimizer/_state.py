@@ -1,27 +1,33 @@
 """The SQP iteration as a state machine, as optimistix's iterative solvers are:
-`init` evaluates the start, `step` solves the step's QP and searches along it,
+`init` evaluates the start, `step` solves the step's QP and judges its trial,
 `terminate` says whether to stop and why. Everything that changes from step to
 step is in the state (`SolverState`); the problem is only evaluated.
 
-Each step (Fletcher's Sl1QP with a line search, Nocedal and Wright ch. 18):
+Each step (Fletcher's Sl1QP in a trust region; Nocedal and Wright, ch. 18):
 
 1. the QP of the quadratic model of the Lagrangian (the damped BFGS matrix B)
-   and the linearized margins, within the bounds and a box of half-width
-   ``max_step``, with the linearized violations penalized in l1 (`elastic_step`):
-   the plain SQP step wherever the linearized constraints can be met;
-2. a backtracking search on the l1 merit function f / f_0 + nu sum(max(0, -c)),
-   the merit's penalty nu kept above the QP's multipliers (so that the step
-   descends); a full step it rejects gets one second-order correction (the
-   least-squares move back onto the linearized active margins at the trial point,
-   the remedy of the Maratos effect), evaluated before backtracking;
+   and the linearized scaled margins, within the bounds and the trust region (a
+   box of half-width ``radius``, first ``max_step``), with the linearized
+   violations penalized in l1 (`elastic_step`): the plain SQP step wherever the
+   linearized margins can be met, the penalty then twice the largest multiplier
+   (at least 1); where they cannot, the penalty grows while that meets more;
+2. one evaluation at the trial point, judged by the ratio of the l1 merit
+   function's fall, f / f_0 + penalty sum(w max(0, -c)), to the model's
+   predicted fall: accepted above 1e-4; a trial spoilt by the margins' curvature
+   (more violated than linearized, the run ending alike) gets one second-order
+   correction first (the least-squares move onto the active margins'
+   linearization at the trial point, the remedy of the Maratos effect); the radius
+   shrinks to a quarter of the step below a ratio of 0.25, doubles above 0.5 when
+   the step reached it;
 3. Powell's damped BFGS update of B with the Lagrangian's gradients at both ends
-   (the QP's multipliers), which keeps B positive definite.
+   of the trial (the QP's multipliers), accepted or not: every evaluation has its
+   gradient, and a rejected trial still tells the model its curvature.
 
 It converges where the QP's step is below the tolerance with the margins met:
 the first-order (KKT) conditions hold there to that tolerance, with the QP's
-multipliers. A step below the tolerance with the linearized margins unmet is a
-stationary point of the violation: the constraints cannot be met from there
-(``stationary``).
+multipliers. A step below the tolerance with margins unmet, or a radius below it,
+is a stationary point of the violation (``stationary``; `_solve` may start again
+from a better iterate).
 """
 
 from __future__ import annotations
