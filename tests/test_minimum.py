@@ -160,6 +160,11 @@ def test_bad_variable_and_bounds(default_dict):
         minimum_design(case, variable="vehicle.mas")
     with pytest.raises(dj.CaseError, match="must be > low"):
         minimum_design(case, bounds=(10.0, 5.0))
+    # The grid's documented range, 4 to 10^4 points (the command line's --grid):
+    # each end refused one beyond.
+    for grid in (3, 10001):
+        with pytest.raises(ValueError, match=r"grid: must be in \[4, 10000\]"):
+            minimum_design(case, grid=grid)
 
 
 @pytest.mark.parametrize(
