@@ -105,7 +105,10 @@ def solve_qp(
             # Drop the constraint whose multiplier reached zero, and go on adding.
             multipliers[active[drop]] = 0.0
             del active[drop]
-    return QPSolution(x, multipliers, True)
+    # (The method ends in finitely many changes of the active set; this bound only
+    # guards against rounding cycles. Say whether the point met the constraints.)
+    slack = normals @ x - rhs
+    return QPSolution(x, multipliers, bool(np.all(slack >= -slack_tolerance)))
 
 
 def _working_set_minimum(inverse, gradient, working, values):

@@ -37,6 +37,7 @@ class Recorder:
         self.history = list(history)
         self.evaluations = evaluations
         self.best_feasible = best_feasible
+        self.status = ""
 
     def __call__(self, z):
         """Whether everything is finite, and the objective, the scaled margins and
