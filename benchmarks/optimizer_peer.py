@@ -9,9 +9,10 @@ them as CasADi callbacks (a limited-memory Hessian: there are no second
 derivatives); an *evaluation* is one simulation with its Jacobian at a new point,
 counted alike for both (IPOPT asks for values and Jacobians separately; the
 callbacks share one evaluation per point), counted as runs of the shared
-evaluator's program, deployjax's polish and verification included. Each answer is compared with the exact
-minimum of `optimize.minimum_design` (one variable, by bracketing on the binding
-constraint); the rocket's two variables are compared by their objective.
+evaluator's program, deployjax's polish and verification included. Each answer
+is compared with the exact minimum of `optimize.minimum_design` (one variable, by
+bracketing on the binding constraint); the rocket's two variables are compared by
+their objective.
 
 Run ``python benchmarks/optimizer_peer.py [--case CASE] [--systems a,b]
 [--json FILE]``: prints a table (iterations, evaluations, objective, agreement) and
@@ -62,67 +63,44 @@ def ipopt_solve(problem, z0, *, tolerance: float = 1e-8, max_iterations: int = 4
     n, m = len(z0), len(problem.constraints)
     objective_scale = max(abs(counted(z0)[0]), 1.0)
 
-    class Jacobian(casadi.Callback):
-        def __init__(self, name, which, rows):
+    class Callback(casadi.Callback):
+        """A value (``jacobian`` False: z -> column of ``rows``) or its Jacobian
+        (z and the value's placeholder -> ``rows`` by n) of the objective ("f") or
+        the margins ("g"), from the problem's one evaluation per point."""
+
+        def __init__(self, name, which, rows, jacobian=False):
             casadi.Callback.__init__(self)
-            self.which, self.rows = which, rows
+            self.which, self.rows, self.jacobian = which, rows, jacobian
             self.construct(name, {"enable_fd": False})
 
         def get_n_in(self):
-            return 2
+            return 2 if self.jacobian else 1
 
         def get_n_out(self):
             return 1
 
         def get_sparsity_in(self, i):
-            return (
-                casadi.Sparsity.dense(n, 1)
-                if i == 0
-                else (casadi.Sparsity.dense(self.rows, 1))
-            )
+            return casadi.Sparsity.dense(n if i == 0 else self.rows, 1)
 
         def get_sparsity_out(self, i):
-            return casadi.Sparsity.dense(self.rows, n)
+            return casadi.Sparsity.dense(self.rows, n if self.jacobian else 1)
 
         def eval(self, arg):
-            out = counted(np.asarray(arg[0]))
+            f, g, df, dg = counted(np.asarray(arg[0]))
             if self.which == "f":
-                return [casadi.DM(out[2].reshape(1, n) / objective_scale)]
-            return [casadi.DM(out[3].reshape(m, n))]
-
-    class Function(casadi.Callback):
-        def __init__(self, name, which, rows):
-            casadi.Callback.__init__(self)
-            self.which, self.rows = which, rows
-            self.construct(name, {"enable_fd": False})
-
-        def get_n_in(self):
-            return 1
-
-        def get_n_out(self):
-            return 1
-
-        def get_sparsity_in(self, i):
-            return casadi.Sparsity.dense(n, 1)
-
-        def get_sparsity_out(self, i):
-            return casadi.Sparsity.dense(self.rows, 1)
-
-        def eval(self, arg):
-            out = counted(np.asarray(arg[0]))
-            if self.which == "f":
-                return [casadi.DM(out[0] / objective_scale)]
-            return [casadi.DM(out[1].reshape(m, 1))]
+                out = df.reshape(1, n) if self.jacobian else f
+                return [casadi.DM(out / objective_scale)]
+            return [casadi.DM(dg.reshape(m, n) if self.jacobian else g.reshape(m, 1))]
 
         def has_jacobian(self):
-            return True
+            return not self.jacobian
 
         def get_jacobian(self, name, inames, onames, opts):
-            self._jacobian = Jacobian(name, self.which, self.rows)
+            self._jacobian = Callback(name, self.which, self.rows, jacobian=True)
             return self._jacobian
 
-    f_callback = Function("objective", "f", 1)
-    g_callback = Function("margins", "g", m)
+    f_callback = Callback("objective", "f", 1)
+    g_callback = Callback("margins", "g", m)
     z = casadi.MX.sym("z", n)
     solver = casadi.nlpsol(
         "peer",

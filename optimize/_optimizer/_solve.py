@@ -1,5 +1,6 @@
-"""One solve of the design problem: the SQP steps until they terminate, then the polish and the verification of the design (the module
-docstring of `optimize._optimizer`)."""
+"""One solve of the design problem: the SQP steps until they terminate, then the
+polish and the verification of the design (the module docstring of
+`optimize._optimizer`)."""
 
 from __future__ import annotations
 
@@ -58,14 +59,14 @@ def solve(
     A run that ends at a stationary point of the violation starts again (fresh
     model, first radius) from the best iterate of this solve not yet started
     from, where that one is better than the end: a run that reaches full stretch,
-    then the fewest constraints violated, then the least. On the first restart
+    then the fewest constraints violated, then the least. A point where the
+    margins' trade-off has a local minimum (e.g. inside the region of stalled
+    runs, where the deployment-time margin worsens as the full-stretch one
+    improves) is left for one the search has seen beyond it. On the first restart
     from an infeasible point, the margins it meets weigh a thousand times more in
     the penalty, and where that run ends stationary the next goes on from its end
     with all weighed alike again (a margin met at both ends may be violated in
-    between). A point where the
-    margins' trade-off has a local minimum (e.g. inside the region of stalled
-    runs, where the deployment-time margin worsens as the full-stretch one
-    improves) is left for one the search has seen beyond it. Twice at most.
+    between). Twice at most.
     """
     state = init(problem, z, options, history, warm)
     first, tried = state.first, set()

@@ -123,7 +123,8 @@ def init(
 ) -> SolverState:
     """The state at the start z (evaluated); ``warm``: what a previous solve of
     the problem ended with (its radius reset to ``max_step``), else the identity,
-    no multipliers and the first penalties; ``weights``: the margins' weights in the penalty (default ones)."""
+    no multipliers and the first penalties; ``weights``: the margins' weights in
+    the penalty (default ones)."""
     record = Recorder(problem, options.callback, history)
     finite, *outputs = record(z)
     if not finite:
