@@ -28,6 +28,7 @@ from ._engine.status import status_code as status_code
 from ._engine.status import status_from_code as status_from_code
 from ._engine.status import status_name as status_name
 from ._engine.status import status_names as status_names
+from ._engine.tangent import differentiable_outputs as differentiable_outputs
 from ._model.atmosphere import AbstractAtmosphere as AbstractAtmosphere
 from ._model.atmosphere import ConstantAtmosphere as ConstantAtmosphere
 from ._model.atmosphere import MarsAtmosphere as MarsAtmosphere
@@ -108,6 +109,8 @@ from ._studies.failure_sensitivity import failure_sensitivity as failure_sensiti
 from ._studies.fit import FitResult as FitResult
 from ._studies.fit import FittedSection as FittedSection
 from ._studies.fit import fit_resistance as fit_resistance
+from ._studies.gradient import Gradient as Gradient
+from ._studies.gradient import gradient as gradient
 from ._studies.groundtest import TwoPointRoot as TwoPointRoot
 from ._studies.groundtest import TwoPointSolution as TwoPointSolution
 from ._studies.groundtest import local_derivatives as local_derivatives

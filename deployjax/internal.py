@@ -43,6 +43,7 @@ from ._runtime.keys import compiler_options as compiler_options
 from ._runtime.store import BoundCalls as BoundCalls
 from ._studies.failure import smoothed_failures as smoothed_failures
 from ._studies.failure import snatch_shortfall as snatch_shortfall
+from ._studies.gradient import _value_and_gradient as value_and_gradient_program
 from ._studies.sensitivity import DIFFERENTIABLE_OUTPUTS as DIFFERENTIABLE_OUTPUTS
 from ._studies.sensitivity import reported_paths as reported_paths
 from ._studies.sensitivity import result_jacobian as result_jacobian
@@ -55,6 +56,7 @@ __all__ = [
     "compile_lock",
     "simulate_jit",
     "result_tangent",
+    "value_and_gradient_program",
     "close_tracker",
 ]
 
