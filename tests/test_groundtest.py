@@ -417,6 +417,48 @@ def test_fit_with_rates_and_uncovered_section():
     assert abs(s0.friction - 30.0) < 3 * s0.friction_std
 
 
+def test_a_fit_started_near_zero_reports_that_it_stalled():
+    # Levenberg-Marquardt on log F_fr and log K: from 1e-3 N and 1e-7 s/m, far below
+    # the record's 30 and 60 N, 2e-4 and 4e-4 s/m, the gradient with respect to
+    # log F_fr vanishes and K absorbs the resistance; the solver meets its
+    # tolerance there. One Gauss-Newton step in F_fr itself would multiply it by
+    # about 6e4 (measured): not a minimum, and the fit says so.
+    d = _ground_dict()
+    truth = dj.case_from_dict(d)
+    times, x, _ = _synthetic(truth)
+    guess = dj.set_parameters(
+        truth,
+        {
+            f"parachute.sections[{i}].{key}": value
+            for i in (0, 1)
+            for key, value in (("friction", 1e-3), ("pressure_parameter", 1e-7))
+        },
+    )
+    fit = dj.fit_resistance(guess, times, x)
+    assert fit.stalled and not fit.converged
+    assert all(s.friction < 0.01 for s in fit.sections)  # where it stopped
+    assert fit.to_json()["stalled"] is True
+    assert "stopped short of a minimum" in fit.text("ground test", "x.csv")
+    # A start of 0 is refused: the fit works on the logarithms.
+    zero = dj.set_parameters(truth, {"parachute.sections[1].pressure_parameter": 0.0})
+    with pytest.raises(
+        dj.CaseError, match=r"parachute\.sections\[1\]\.pressure_parameter: the fit's"
+    ):
+        dj.fit_resistance(zero, times, x)
+
+
+def test_resistance_from_motion_differentiates_over_25_points_by_default():
+    # The documented default window of eq. (C2)'s local derivatives.
+    case = dj.case_from_dict(_ground_dict())
+    times, x, _ = _synthetic(case)
+    default = dj.resistance_from_motion(case, times, x)
+    np.testing.assert_array_equal(
+        default[1], dj.resistance_from_motion(case, times, x, window=25)[1]
+    )
+    wider = dj.resistance_from_motion(case, times, x, window=27)[1]
+    assert np.max(np.abs(default[1] - wider)) > 1e-6  # the window matters
+
+
 @pytest.mark.slow  # a fit of its own record length: 30-40 s of compiling
 def test_a_record_that_ends_at_a_section_start_does_not_cover_it():
     # The data cover a section when they reach past its start: a record that ends
@@ -559,7 +601,17 @@ def test_cli_ground_test_csv_and_fit(tmp_path):
     )
     plot = tmp_path / "fit.png"
     out = deployjax_json("fit", GROUND_CASE, noisy, "--json", "--plot", plot)
-    assert set(out) == {"sections", "residual_rms", "points"}
+    assert set(out) == {
+        "sections",
+        "residual_rms",
+        "rate_residual_rms",
+        "points",
+        "converged",
+        "stalled",
+        "iterations",
+    }
+    assert out["converged"] is True and out["stalled"] is False
+    assert out["rate_residual_rms"] is None and 0 < out["iterations"] <= 100
     assert [s["name"] for s in out["sections"]] == ["suspension lines", "canopy"]
     lines = out["sections"][0]
     assert set(lines) == {"name", "friction", "pressure_parameter"}
@@ -576,6 +628,20 @@ def test_cli_fit_bad_input_exits_2(tmp_path, run_cli):
     assert len(stderr.strip().splitlines()) == 1
     status, _, stderr = run_cli("fit", GROUND_CASE, tmp_path / "none.csv")
     assert status == 2 and "no such measurement file" in stderr
+    # A starting guess the fit (of logarithms) cannot start from.
+    good = tmp_path / "good.csv"
+    good.write_text("t,x\n" + "".join(f"{0.01 * i},{0.04 * i * i}\n" for i in range(30)))
+    zero = tmp_path / "zero.toml"
+    zero.write_text(
+        GROUND_CASE.read_text().replace("friction = 30.0", "friction = 0.0", 1)
+    )
+    status, _, stderr = run_cli("fit", zero, good)
+    assert status == 2, stderr
+    assert (
+        "parachute.sections[0].friction: the fit's starting guess must be positive"
+        in stderr
+    )
+    assert len(stderr.strip().splitlines()) == 1
     status, _, _ = run_cli(
         "ground-test", Path(dj.__file__).parent / "cases" / "default.toml", "--json"
     )

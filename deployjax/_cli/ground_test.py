@@ -75,12 +75,15 @@ def _cmd_fit(args) -> int:
         plots=["--plot"],
     )
     case = _load_ground_test(args)
+    from .._casefile.errors import CaseError
     from .._casefile.measurements import MeasurementError, read_measurements
     from .._studies.fit import fit_resistance
 
     try:
         data = read_measurements(args.measurements)
         fit = fit_resistance(case, data["t"], data["x"], data.get("rate"))
+    except CaseError as error:  # a starting guess the fit cannot start from
+        raise _BadInput(f"{args.case}: {error}") from None
     except MeasurementError as error:  # the file, or its points against the case
         raise _BadInput(
             str(error).replace("measurements: ", f"{args.measurements}: ", 1)

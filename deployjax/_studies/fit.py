@@ -47,7 +47,13 @@ class FitResult:
         covariance: covariance of (F_fr, K) of the fitted sections, in that order
             per section.
         time, residuals: the position residuals x_model - x_measured (s, m).
-        converged: whether Levenberg-Marquardt met its tolerance.
+        converged: whether Levenberg-Marquardt met its tolerance at a minimum: the
+            fit works on the parameters' logarithms, whose gradient also vanishes as
+            a parameter goes to zero; a stop where one Gauss-Newton step in the
+            parameters themselves would change one by more than `STALL_STEP`
+            times its value is not one.
+        stalled: the fit stopped short of a minimum that way (``converged`` is
+            False): start from values nearer the data's.
         iterations: solver steps taken.
     """
 
@@ -61,6 +67,7 @@ class FitResult:
     residuals: np.ndarray
     converged: bool
     iterations: int
+    stalled: bool = False
 
     def text(self, case_name: str, measurements: str) -> str:
         """The fit for a person (``fit``): each section's F_fr and K with their
@@ -82,7 +89,13 @@ class FitResult:
         lines.append(f"position residual RMS: {fit.residual_rms:.4g} m")
         if fit.rate_residual_rms is not None:
             lines.append(f"rate residual RMS:     {fit.rate_residual_rms:.4g} m/s")
-        if not fit.converged:
+        if fit.stalled:
+            lines.append(
+                "warning: the fit stopped short of a minimum, with a parameter near "
+                "zero where a fit of the logarithms cannot move it: start from "
+                "values nearer the data's"
+            )
+        elif not fit.converged:
             lines.append(
                 f"warning: the fit did not converge in {fit.iterations} iterations"
             )
@@ -103,7 +116,11 @@ class FitResult:
                 for s in self.sections
             ],
             "residual_rms": self.residual_rms,
+            "rate_residual_rms": self.rate_residual_rms,
             "points": self.points,
+            "converged": self.converged,
+            "stalled": self.stalled,
+            "iterations": self.iterations,
         }
 
 
@@ -124,9 +141,43 @@ def _with_parameters(case: Case, indices, friction, pressure_parameter) -> Case:
     return eqx.tree_at(where, case, values)
 
 
-# Floors for the log-parametrisation of F_fr and K (a zero start cannot be scaled).
-_FRICTION_FLOOR = 1e-3  # N
-_PRESSURE_PARAMETER_FLOOR = 1e-7  # s/m
+#: The relative change of a parameter that one Gauss-Newton step in the parameters
+#: themselves would still make, above which a stop is not a minimum. The fit works
+#: on log F_fr and log K, whose gradient vanishes as a parameter goes to zero: a
+#: start far below the data's values can stop there with the other parameter
+#: absorbing the resistance (measured: a start of 1e-3 N and 1e-7 s/m on sections
+#: of 30 and 60 N, 2e-4 and 4e-4 s/m stopped at 0.001 N, "converged", where the
+#: step would multiply F_fr by about 6e4; at the converged fits of the tests'
+#: records it is 2e-4 of the parameters or less).
+STALL_STEP = 1.0
+
+
+def _gauss_newton_step(residuals, jacobian, physical) -> float:
+    """The largest relative change ``|delta p_i| / |p_i|`` of one Gauss-Newton step
+    ``J delta = -r`` at ``physical`` (the columns scaled to unit norm for the least
+    squares: F_fr and K differ by orders of magnitude)."""
+    r, jac = np.asarray(residuals), np.asarray(jacobian)
+    norms = np.linalg.norm(jac, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    step = np.linalg.lstsq(jac / norms[None, :], -r, rcond=None)[0] / norms
+    return float(np.max(np.abs(step) / np.abs(np.asarray(physical))))
+
+
+def _check_start(case: Case, indices: Sequence[int]) -> None:
+    """A fit starts from the case's F_fr and K of the covered sections: each must be
+    positive (and finite), since the fit works on their logarithms."""
+    from .._casefile.errors import CaseError
+
+    for i in indices:
+        section = case.parachute.sections[i]
+        for key in ("friction", "pressure_parameter"):
+            value = float(getattr(section, key))
+            if not (np.isfinite(value) and value > 0):
+                raise CaseError(
+                    f"parachute.sections[{i}].{key}",
+                    f"the fit's starting guess must be positive (it fits the "
+                    f"logarithm), got {value:g}",
+                )
 
 
 class _Data(eqx.Module):
@@ -235,13 +286,14 @@ def fit_resistance(
     Minimises the squared differences between the ground-test simulation (eq. C1,
     [`simulate_ground_test`][deployjax.simulate_ground_test]) and the measured positions
     x(t) (and, when given, rates), over F_fr and K of each covered section at once. The
-    section parameters in ``case`` are the starting guesses. Levenberg-Marquardt
+    section parameters in ``case`` are the starting guesses (positive). Levenberg-Marquardt
     (optimistix) on log F_fr and log K, with forward-mode derivatives through the ODE
     solve. Standard errors come from the Jacobian at the optimum: ``cov = s^2 (J^T J)^-1`` with ``s^2`` the
     residual variance. With rates, positions and rates are weighted by the inverse of
     their residual RMS from a first, positions-only fit.
 
-    Raises a `MeasurementError` for a record that breaks `check_record`'s rules.
+    Raises a `MeasurementError` for a record that breaks `check_record`'s rules, and
+    a `CaseError` naming the key for a starting F_fr or K that is not positive.
     """
     check_ground_test_case(case)
     total_length = float(case.parachute.total_length)
@@ -249,6 +301,7 @@ def fit_resistance(
     time = np.asarray(time, dtype=float)
     x = np.asarray(x, dtype=float)
     indices: Sequence[int] = covered_sections(case, float(np.max(x)))
+    _check_start(case, indices)
     n = len(indices)
     names = [case.parachute.sections[i].name for i in indices]
     data = _Data(
@@ -257,7 +310,6 @@ def fit_resistance(
         rate=None if rate is None else jnp.asarray(rate, dtype=float),
     )
     indices = tuple(indices)
-    floors = jnp.asarray([_FRICTION_FLOOR] * n + [_PRESSURE_PARAMETER_FLOOR] * n)
     import optimistix as optx
 
     solver: optx.LevenbergMarquardt = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
@@ -268,7 +320,7 @@ def fit_resistance(
             jnp.stack([case.parachute.sections[i].pressure_parameter for i in indices]),
         ]
     )
-    start = jnp.log(jnp.maximum(start_physical, floors))
+    start = jnp.log(start_physical)
     weights = jnp.ones(2)
     log_params, result, steps = _solve(
         case, indices, data, start, weights, solver, max_steps
@@ -292,6 +344,7 @@ def fit_resistance(
         case, indices, data, physical, weights
     )
     covariance, std = _covariance(residuals, jacobian, physical)
+    stalled = _gauss_newton_step(residuals, jacobian, physical) > STALL_STEP
     physical = np.asarray(physical)
     model_x, model_rate = np.asarray(model_x), np.asarray(model_rate)
     sections = tuple(
@@ -317,6 +370,7 @@ def fit_resistance(
         covariance=covariance,
         time=time,
         residuals=position_residuals,
-        converged=bool(result == optx.RESULTS.successful),
+        converged=bool(result == optx.RESULTS.successful) and not stalled,
         iterations=int(steps),
+        stalled=stalled,
     )

@@ -88,7 +88,7 @@ def resistance_from_motion(case: Case, time, x, *, window: int = 25):
 
     ``F_re = F_T - m_e (xddot + g) - rho xdot^2 / 2 [(C_D A)_b + (C_D A)_r]``, with
     xdot and xddot from [`local_derivatives`][deployjax.local_derivatives] of the
-    measured x(t). Every other term is the engine's own, eq. (C1) inverted: at each
+    measured x(t), over ``window`` points (default 25). Every other term is the engine's own, eq. (C1) inverted: at each
     point [`ground_test_forces`][deployjax.ground_test_forces] gives m_e (eq. A5),
     F_T, the drag and the model's F_re and xddot at the measured (x, xdot), and
     ``F_re = F_re,model + m_e (xddot_model - xddot)`` (the two forms are equal
