@@ -630,7 +630,9 @@ def test_cli_fit_bad_input_exits_2(tmp_path, run_cli):
     assert status == 2 and "no such measurement file" in stderr
     # A starting guess the fit (of logarithms) cannot start from.
     good = tmp_path / "good.csv"
-    good.write_text("t,x\n" + "".join(f"{0.01 * i},{0.04 * i * i}\n" for i in range(30)))
+    good.write_text(
+        "t,x\n" + "".join(f"{0.01 * i},{0.04 * i * i}\n" for i in range(30))
+    )
     zero = tmp_path / "zero.toml"
     zero.write_text(
         GROUND_CASE.read_text().replace("friction = 30.0", "friction = 0.0", 1)
