@@ -202,6 +202,24 @@ REFERENCE_CASES = {
         {},
     ),
     "rocket, burnt out, released at 3 kN": ("rocket", 3000.0, {}, {}),
+    # Gravity along the path in the holds (the vehicle's eq. 2 term, g sin gamma):
+    # climbing and descending.
+    "mortar, climbing at 40 deg, released at 2 kN": (
+        "mortar",
+        2000.0,
+        {},
+        {"flight.flight_path_angle": 40.0},
+    ),
+    "rocket, descending at 60 deg, released at 3 kN": (
+        "rocket",
+        3000.0,
+        {},
+        {"flight.flight_path_angle": -60.0},
+    ),
+    # The hold after full stretch without the bag (a free bag: the drogue alone is
+    # arrested, no bag mass and no bag drag); progressive pay-out, so the snatch is
+    # that hold's.
+    "drogue, progressive, free bag": ("drogue", None, {}, {"bag.attached": False}),
     # Burnout at 0.867 s: the rocket burns through line stretch (0.859 s) and
     # out during the hold (to 3 kN in about 13 ms).
     "rocket, burning through line stretch": (
@@ -238,6 +256,7 @@ def test_elastic_lines_against_scipy(default_dict, name):
         "line_stretch_load",
         "snatch_load",
         "snatch_time",
+        "vehicle_velocity_at_end",
     ):
         expected = reference[key]
         assert float(getattr(result, key)) == pytest.approx(
@@ -245,6 +264,36 @@ def test_elastic_lines_against_scipy(default_dict, name):
         ), key
     event = dj.SNATCH_EVENTS[int(result.snatch_event)]
     assert event == reference["snatch_event"]
+
+
+def test_a_hold_that_begins_below_one_newton(default_dict):
+    # A frictionless, all but massless canopy (5 g, K = 0): the mouth tension at
+    # line stretch, where the hold begins, is m' xdot^2, about 0.4 N. The lines'
+    # tension starts there (the spring's clamp at zero plays no part) and rises to
+    # the release.
+    data = _data(default_dict, "mortar", release=2000.0)
+    canopy = data["parachute"]["sections"][1]
+    canopy.update(friction=0.0, pressure_parameter=0.0, mass=0.005)
+    result = _simulate(data)
+    reference = quasi_static_reference(data)
+    mouth_tension = (
+        canopy["mass"] / canopy["length"] * reference["line_stretch_rate"] ** 2
+    )
+    assert 0.0 < mouth_tension < 1.0
+    for key in ("line_stretch_load", "line_stretch_time", "snatch_load", "snatch_time"):
+        assert float(getattr(result, key)) == pytest.approx(
+            reference[key], rel=1e-9, abs=1e-9
+        ), key
+
+
+def test_the_lines_are_undamped_unless_the_table_says(default_dict):
+    # The documented defaults of a Snatch built in Python: no damping, the whole
+    # length elastic; the same as the case file's.
+    lines = dj.Snatch(stiffness=1.0e5)
+    assert float(lines.damping_ratio) == 0.0 and lines.elastic_length is None
+    data = _data(default_dict)
+    data["snatch"] = {"stiffness": 1.0e5}
+    assert float(dj.case_from_dict(data).snatch.damping_ratio) == 0.0
 
 
 def test_a_free_bag_behind_a_mortar_snatches_at_line_stretch(default_dict):
