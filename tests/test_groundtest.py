@@ -417,6 +417,7 @@ def test_fit_with_rates_and_uncovered_section():
     assert abs(s0.friction - 30.0) < 3 * s0.friction_std
 
 
+@pytest.mark.slow  # 43 Levenberg-Marquardt steps from the far start: about 40 s
 def test_a_fit_started_near_zero_reports_that_it_stalled():
     # Levenberg-Marquardt on log F_fr and log K: from 1e-3 N and 1e-7 s/m, far below
     # the record's 30 and 60 N, 2e-4 and 4e-4 s/m, the gradient with respect to

@@ -271,6 +271,23 @@ def _covariance(residuals, jacobian, physical) -> tuple[np.ndarray, np.ndarray]:
     return covariance, np.sqrt(np.clip(np.diag(covariance), 0.0, None))
 
 
+def _fitted_sections(case: Case, indices, physical, std) -> tuple[FittedSection, ...]:
+    """The fitted F_fr and K (``physical``: F_fr then K of the sections ``indices``)
+    with their standard errors ``std``, one entry per section."""
+    n = len(indices)
+    return tuple(
+        FittedSection(
+            name=case.parachute.sections[i].name,
+            index=i,
+            friction=float(physical[j]),
+            friction_std=float(std[j]),
+            pressure_parameter=float(physical[n + j]),
+            pressure_parameter_std=float(std[n + j]),
+        )
+        for j, i in enumerate(indices)
+    )
+
+
 def fit_resistance(
     case: Case,
     time,
@@ -303,7 +320,6 @@ def fit_resistance(
     indices: Sequence[int] = covered_sections(case, float(np.max(x)))
     _check_start(case, indices)
     n = len(indices)
-    names = [case.parachute.sections[i].name for i in indices]
     data = _Data(
         time=jnp.asarray(time),
         x=jnp.asarray(x),
@@ -347,17 +363,7 @@ def fit_resistance(
     stalled = _gauss_newton_step(residuals, jacobian, physical) > STALL_STEP
     physical = np.asarray(physical)
     model_x, model_rate = np.asarray(model_x), np.asarray(model_rate)
-    sections = tuple(
-        FittedSection(
-            name=names[j],
-            index=indices[j],
-            friction=float(physical[j]),
-            friction_std=float(std[j]),
-            pressure_parameter=float(physical[n + j]),
-            pressure_parameter_std=float(std[n + j]),
-        )
-        for j in range(n)
-    )
+    sections = _fitted_sections(case, indices, physical, std)
     position_residuals = model_x - x
     return FitResult(
         sections=sections,
