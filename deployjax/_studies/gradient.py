@@ -75,8 +75,9 @@ def gradient(
     """The value of one result of ``case``'s deployment and its exact derivatives.
 
     The same numbers as ``jax.value_and_grad`` of
-    ``simulate_case(case).<output>`` (reverse mode; they agree to 1e-12 relative on
-    the default case, `tests/test_gradient.py`), from a compiled program kept on
+    ``simulate_case(case).<output>`` (reverse mode; within 1e-10 relative on the
+    default case, measured 5e-15 to 6e-12, `tests/test_gradient.py`), from a
+    compiled program kept on
     disk with `enable_cache`: forward mode with one tangent per parameter in one
     batched solve, 6-11 times the value's cost on the default case against
     reverse mode's 9-16, and no tracing in a later process (about a second, where
