@@ -155,8 +155,12 @@ STALL_STEP = 1.0
 def _gauss_newton_step(residuals, jacobian, physical) -> float:
     """The largest relative change ``|delta p_i| / |p_i|`` of one Gauss-Newton step
     ``J delta = -r`` at ``physical`` (the columns scaled to unit norm for the least
-    squares: F_fr and K differ by orders of magnitude)."""
+    squares: F_fr and K differ by orders of magnitude). NaN where the residuals or
+    the Jacobian are not finite (LAPACK's least squares would raise; the fit's
+    covariance is NaN there too)."""
     r, jac = np.asarray(residuals), np.asarray(jacobian)
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(jac))):
+        return float("nan")
     norms = np.linalg.norm(jac, axis=0)
     norms = np.where(norms > 0, norms, 1.0)
     step = np.linalg.lstsq(jac / norms[None, :], -r, rcond=None)[0] / norms
